@@ -28,6 +28,9 @@ __all__ = [
     "ActuatorSpec",
     "CodegenSpec",
     "SimulateSpec",
+    "SpreadSpec",
+    "RequirementsSpec",
+    "METHODS",
     "Config",
     "load_config",
     "parse_config",
@@ -38,6 +41,9 @@ __all__ = [
 ]
 
 DEFAULT_CONFIG = Path("configs/dq250.toml")
+
+METHODS = ("gain_scheduled", "average", "identification", "buffered")
+"""The delay-handling methods: the paper's three and the buffered (constant-delay) receiver."""
 
 
 class ConfigError(CodegenError):
@@ -213,6 +219,9 @@ class GpcSpec:
     hp = d + hp_after_delay (the paper: hi = d + 1, hp = hc + d).
     The reference trajectory is w(k) = y(k), w(k+j) = a·w(k+j-1) + (1-a)·r(k)
     with a = ``reference_alpha`` (0: the setpoint itself).
+    ``horizon_rule = "paper"`` fixes hc = na + 1, hi = d + 1, hp = d + hc;
+    ``"free"`` takes hc, hi_after_delay and hp_after_delay as given.
+    ``t_filter`` is the observer polynomial T(q⁻¹) (Clarke, Mohtadi & Tuffs).
     """
 
     d_min: int = 0
@@ -227,6 +236,16 @@ class GpcSpec:
     lambda_scheduled: float = -1.0
     schedule_window: int = 10
     schedule_tau: str = "message"
+    # "paper": hc = na + 1, hi = d + 1, hp = d + hc (Section 3); "free": as given.
+    horizon_rule: str = "paper"
+    # Observer polynomial T(q⁻¹), monic, roots inside the unit circle; (1.0,) is no filter.
+    t_filter: tuple[float, ...] = (1.0,)
+    # Buffered method: the receiver's constant delay d_b (-1: the network's
+    # sensor delay bound) and the delay of its single design row (-1: d_b +
+    # half the actuator delay range, a half rounded up).
+    buffer_delay: int = -1
+    buffered_design_delay: int = -1
+    lambda_buffered: float = -1.0
 
 
 @dataclass(frozen=True)
@@ -251,6 +270,44 @@ class CompareSpec:
     step: float = 0.01
     duration: float = 0.3
     runs: int = 20
+
+
+@dataclass(frozen=True)
+class SpreadSpec:
+    """Plant spread of ``codegen compare``: Table 1 parameters varied by ±``percent``.
+
+    ``one_at_a_time`` gives 2·n plants (each parameter low and high, the
+    others nominal), ``corners`` the 2ⁿ plants with every parameter at an end.
+    """
+
+    parameters: tuple[str, ...] = ("K_q", "beta_e", "K", "A_t")
+    percent: float = 20.0
+    one_at_a_time: bool = True
+    corners: bool = True
+    runs: int = 20
+
+
+@dataclass(frozen=True)
+class RequirementsSpec:
+    """Closed-loop requirements judged by ``codegen compare`` (a bound of inf is not checked).
+
+    Step metrics per scenario segment: 10–90 % rise time, overshoot and 2 %
+    settling time (worst over the runs for overshoot, mean for rise and
+    settling), the error ``error_time`` s after each setpoint change (worst
+    run, % of the step), the share of samples at a voltage limit (worst run);
+    over the spread plants: stability, worst overshoot and worst mean
+    settling; and the settling speed-up over the best of PI and Smith.
+    """
+
+    rise_time_max: float = 0.035
+    overshoot_max_pct: float = 2.0
+    settling_time_max: float = 0.070
+    error_time: float = 0.3
+    error_max_pct: float = 0.01
+    saturated_max_pct: float = 0.0
+    robust_overshoot_max_pct: float = 10.0
+    robust_settling_max: float = 0.150
+    speedup_min: float = 2.5
 
 
 @dataclass(frozen=True)
@@ -301,6 +358,8 @@ class Config:
     simulate: SimulateSpec = field(default_factory=SimulateSpec)
     pi: PiSpec = field(default_factory=PiSpec)
     compare: CompareSpec = field(default_factory=CompareSpec)
+    spread: SpreadSpec = field(default_factory=SpreadSpec)
+    requirements: RequirementsSpec = field(default_factory=RequirementsSpec)
     network: Any = None
     source: str = "<config>"
 
@@ -336,6 +395,10 @@ def _coerce(where: str, key: str, value: Any, default: Any) -> Any:
         if not isinstance(value, str):
             raise _fail(where, key, f"must be a string (got {value!r})")
         return value
+    if isinstance(default, tuple) and default and isinstance(default[0], str):
+        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            raise _fail(where, key, f"must be a list of strings (got {value!r})")
+        return tuple(value)
     if isinstance(default, tuple):
         if not isinstance(value, list) or not value:
             raise _fail(where, key, f"must be a non-empty list of numbers (got {value!r})")
@@ -373,7 +436,7 @@ def parse_config(data: dict, source: str = "<config>") -> Config:
     """
     where = source
     known = {"plant", "sampling", "model", "identification", "gpc", "actuator", "codegen", "simulate",
-             "pi", "compare", "network", "can"}
+             "pi", "compare", "network", "can", "requirements"}
     for key in data:
         if key not in known:
             raise _fail(where, key, f"unknown table (expected one of: {', '.join(sorted(known))})")
@@ -394,7 +457,9 @@ def parse_config(data: dict, source: str = "<config>") -> Config:
         codegen=_build(CodegenSpec, data.get("codegen", {}), where, "codegen"),
         simulate=_build(SimulateSpec, data.get("simulate", {}), where, "simulate"),
         pi=_build(PiSpec, data.get("pi", {}), where, "pi"),
-        compare=_build(CompareSpec, data.get("compare", {}), where, "compare"),
+        compare=_build(CompareSpec, _without(data.get("compare", {}), "spread"), where, "compare"),
+        spread=_build(SpreadSpec, _table(data.get("compare", {}), "spread"), where, "compare.spread"),
+        requirements=_build(RequirementsSpec, data.get("requirements", {}), where, "requirements"),
         source=source,
     )
     _check_ranges(cfg, where)
@@ -416,14 +481,36 @@ def parse_config(data: dict, source: str = "<config>") -> Config:
     return cfg
 
 
+def _without(table: Any, key: str) -> Any:
+    return {k: v for k, v in table.items() if k != key} if isinstance(table, dict) else table
+
+
+def _table(table: Any, key: str) -> Any:
+    return table.get(key, {}) if isinstance(table, dict) else {}
+
+
+def paper_horizons(spec: GpcSpec, na: int) -> GpcSpec:
+    """``spec`` with the paper's horizon rule: hc = na + 1, hi = d + 1, hp = d + hc."""
+    hc = max(na, 0) + 1
+    return dataclasses.replace(spec, horizon_rule="paper", hc=hc, hi_after_delay=1, hp_after_delay=hc)
+
+
 def _gpc_with_defaults(table: Any, model_table: Any, where: str) -> GpcSpec:
-    """hc defaults to na + 1 and hp_after_delay to hc, as in the paper."""
+    """hc defaults to na + 1 and hp_after_delay to hc, as in the paper; the paper rule fixes them."""
     spec = _build(GpcSpec, table, where, "gpc")
     table = table if isinstance(table, dict) else {}
     na = len(model_table.get("A", ModelSpec.A)) - 1 if isinstance(model_table, dict) else 2
     hc = spec.hc if "hc" in table else max(na, 0) + 1
     hp = spec.hp_after_delay if "hp_after_delay" in table else hc
-    return dataclasses.replace(spec, hc=hc, hp_after_delay=hp)
+    spec = dataclasses.replace(spec, hc=hc, hp_after_delay=hp)
+    if spec.horizon_rule == "paper":
+        rule = paper_horizons(spec, na)
+        for key in ("hc", "hi_after_delay", "hp_after_delay"):
+            if getattr(spec, key) != getattr(rule, key):
+                raise _fail(where, f"gpc.{key}",
+                            f"{getattr(spec, key)} breaks horizon_rule = \"paper\" (hc = na + 1 = {rule.hc}, "
+                            f"hi_after_delay = 1, hp_after_delay = hc); set gpc.horizon_rule = \"free\"")
+    return spec
 
 
 def _check_ranges(cfg: Config, where: str) -> None:
@@ -482,6 +569,17 @@ def _check_ranges(cfg: Config, where: str) -> None:
     need(1 <= g.schedule_window <= 1000, "gpc.schedule_window", f"N must be in 1..1000 (got {g.schedule_window})")
     need(g.schedule_tau in ("message", "age"), "gpc.schedule_tau",
          f"must be \"message\" or \"age\" (got {g.schedule_tau!r})")
+    need(g.horizon_rule in ("paper", "free"), "gpc.horizon_rule",
+         f"must be \"paper\" or \"free\" (got {g.horizon_rule!r})")
+    need(g.hc <= 1000 and g.hp_after_delay <= 10_000, "gpc.hp_after_delay" if g.hc <= 1000 else "gpc.hc",
+         f"horizons must be at most hc = 1000, hp_after_delay = 10000 (got {g.hc}, {g.hp_after_delay})")
+    _check_t_filter(g.t_filter, where)
+    need(g.buffer_delay == -1 or 0 <= g.buffer_delay <= 1000, "gpc.buffer_delay",
+         f"must be in 0..1000, or -1 for the network's sensor delay bound (got {g.buffer_delay})")
+    need(g.buffered_design_delay == -1 or 0 <= g.buffered_design_delay <= 100_000, "gpc.buffered_design_delay",
+         f"must be in 0..100000, or -1 for the automatic rule (got {g.buffered_design_delay})")
+    need(g.lambda_buffered >= 0 or g.lambda_buffered == -1.0, "gpc.lambda_buffered",
+         f"must be >= 0, or omitted to use gpc.lambda (got {g.lambda_buffered!r})")
 
     pi = cfg.pi
     need(pi.tau_cl_factor > 0, "pi.tau_cl_factor", f"must be > 0 (got {pi.tau_cl_factor!r})")
@@ -491,13 +589,25 @@ def _check_ranges(cfg: Config, where: str) -> None:
     need(cmp_.duration > 0, "compare.duration", f"must be > 0 (got {cmp_.duration!r})")
     need(cmp_.runs >= 1, "compare.runs", f"must be >= 1 (got {cmp_.runs})")
     need(cmp_.step != 0, "compare.step", "must be non-zero")
+    sp = cfg.spread
+    for name in sp.parameters:
+        need(name in _SPREAD_PARAMETERS, "compare.spread.parameters",
+             f"{name!r} is not a numeric Table 1 parameter")
+    need(len(set(sp.parameters)) == len(sp.parameters), "compare.spread.parameters", "names a parameter twice")
+    need(len(sp.parameters) <= 8, "compare.spread.parameters", f"at most 8 (2^n corners; got {len(sp.parameters)})")
+    need(0 <= sp.percent < 100, "compare.spread.percent", f"must be in [0, 100) (got {sp.percent!r})")
+    need(1 <= sp.runs <= 100_000, "compare.spread.runs", f"must be in 1..100000 (got {sp.runs})")
+    rq = cfg.requirements
+    for f in dataclasses.fields(rq):
+        v = getattr(rq, f.name)
+        need(v >= 0, f"requirements.{f.name}", f"must be >= 0 (got {v!r})")
 
     a = cfg.actuator
     need(a.u_max > a.u_min, "actuator.u_max", f"must exceed actuator.u_min (got {a.u_max!r} <= {a.u_min!r})")
 
     c = cfg.codegen
-    need(c.method in ("gain_scheduled", "average", "identification"), "codegen.method",
-         f"must be \"gain_scheduled\", \"average\" or \"identification\" (got {c.method!r})")
+    need(c.method in METHODS, "codegen.method",
+         f"must be one of {', '.join(repr(m) for m in METHODS)} (got {c.method!r})")
     need(c.numeric_type in ("float32", "float64"), "codegen.numeric_type",
          f"must be \"float32\" or \"float64\" (got {c.numeric_type!r})")
     why = check_c_identifier(c.prefix)
@@ -512,6 +622,23 @@ def _check_ranges(cfg: Config, where: str) -> None:
     need(2 <= s.prbs_bits <= 20, "simulate.prbs_bits", f"must be in 2..20 (got {s.prbs_bits})")
     need(s.bit_hold >= 1, "simulate.bit_hold", f"must be >= 1 (got {s.bit_hold})")
     need(s.input != "csv" or s.csv != "", "simulate.csv", "must name a file when simulate.input = \"csv\"")
+
+
+_SPREAD_PARAMETERS = frozenset(
+    f.name for f in dataclasses.fields(PlantParams) if f.type in ("float", float))
+
+
+def _check_t_filter(t: tuple[float, ...], where: str) -> None:
+    if t[0] != 1.0:
+        raise _fail(where, "gpc.t_filter", f"must be monic: t_filter[0] = 1 (got {list(t)!r})")
+    if len(t) > 21:
+        raise _fail(where, "gpc.t_filter", f"at most 20 roots (got {len(t) - 1})")
+    if len(t) > 1:
+        import numpy as np
+
+        rho = float(np.max(np.abs(np.roots(t))))
+        if not rho < 1.0:
+            raise _fail(where, "gpc.t_filter", f"roots must lie inside the unit circle (largest |root| {rho:.6g})")
 
 
 def load_config(path: str | Path) -> Config:
@@ -561,6 +688,7 @@ def config_to_toml(cfg: Config, header: str = "") -> str:
         ("plant", cfg.plant), ("model", cfg.model), ("identification", cfg.identification),
         ("gpc", cfg.gpc), ("actuator", cfg.actuator), ("codegen", cfg.codegen),
         ("simulate", cfg.simulate), ("pi", cfg.pi), ("compare", cfg.compare),
+        ("compare.spread", cfg.spread), ("requirements", cfg.requirements),
     ]
     lines += ["[sampling]", f"T = {_toml_value(cfg.T)}", ""]
     for name, obj in sections:

@@ -57,7 +57,13 @@ def test_listed_omegas_rescale_the_volumes():
 
 BAD = [
     ({"gpc": {"lambda": -1.0}}, "gpc.lambda: must be >= 0"),
-    ({"gpc": {"hi_after_delay": 3, "hp_after_delay": 2}}, "gpc.hp_after_delay: hp < hi"),
+    ({"gpc": {"horizon_rule": "free", "hi_after_delay": 3, "hp_after_delay": 2}}, "gpc.hp_after_delay: hp < hi"),
+    ({"gpc": {"hc": 5}}, "gpc.hc: 5 breaks horizon_rule = \"paper\""),
+    ({"gpc": {"t_filter": [1.0, -1.2]}}, "gpc.t_filter: roots must lie inside the unit circle"),
+    ({"gpc": {"t_filter": [0.5, -0.2]}}, "gpc.t_filter: must be monic"),
+    ({"compare": {"spread": {"parameters": ["nope"]}}}, "compare.spread.parameters: 'nope' is not"),
+    ({"requirements": {"rise_time_max": -1.0}}, "requirements.rise_time_max: must be >= 0"),
+    ({"codegen": {"method": "bogus"}}, "codegen.method: must be one of"),
     ({"gpc": {"d_min": 5, "d_max": 2}}, "gpc.d_max: delay range is empty"),
     ({"sampling": {"T": -1e-3}}, "sampling.T: must be > 0"),
     ({"gpc": {"lamda": 1.0}}, "gpc.lamda: unknown key"),
