@@ -21,13 +21,13 @@ def variants(cfg: Config, all_variants: bool = False) -> list[tuple[str, str]]:
 
     One variant: the config's ``codegen.method`` under ``codegen.prefix``.
     ``all_variants``: every method side by side, under ``<prefix>_gs``
-    (gain_scheduled), ``<prefix>_avg`` (average) and ``<prefix>_id``
-    (identification).
+    (gain_scheduled), ``<prefix>_avg`` (average), ``<prefix>_id``
+    (identification) and ``<prefix>_buf`` (buffered).
     """
     prefix = cfg.codegen.prefix
     if not all_variants:
         return [(cfg.codegen.method, prefix)]
-    order = ("gain_scheduled", "average", "identification")
+    order = ("gain_scheduled", "average", "identification", "buffered")
     return [(m, f"{prefix}_{VARIANT_SUFFIXES[m]}") for m in order]
 
 
@@ -70,6 +70,7 @@ def render_files(cfg: Config, method: str | None = None, prefix: str | None = No
         md.table, method=method, scheduled=md.scheduled, prefix=prefix, numeric_type=numeric_type,
         u_min=cfg.actuator.u_min, u_max=cfg.actuator.u_max, u0=cfg.model.u0, y0=cfg.model.y0,
         window=g.schedule_window, tau_source=g.schedule_tau, d_min=g.d_min, d_max=g.d_max, lam=md.lam,
+        buffer_delay=md.buffer_delay,
     )
     return render_variant(ctx)
 

@@ -7,7 +7,9 @@ from typing import Sequence
 
 import numpy as np
 
-from .config import Config
+import dataclasses
+
+from .config import Config, paper_horizons
 from .controllers import TAU_MAX, GpcController, PiController, SmithPredictor
 from .delays import design_methods
 from .network import Realisation
@@ -19,6 +21,8 @@ __all__ = [
     "CONTROLLER_NAMES",
     "pi_tuning",
     "make_controllers",
+    "paper_settings",
+    "configured_controller_name",
     "run_closed_loop",
 ]
 
@@ -100,12 +104,42 @@ def pi_tuning(A: Sequence[float], B: Sequence[float], T: float, tau_cl_factor: f
     return float(kp_v), float(kp_v / ti_v)
 
 
+_PAPER_NAMES = {"average": "gpc_average", "identification": "gpc_identification",
+                "gain_scheduled": "gpc_scheduled"}
+
+
+def paper_settings(cfg: Config) -> Config:
+    """``cfg`` with the paper's GPC settings: its horizon rule and no T-filter (λ per method as set)."""
+    g = paper_horizons(cfg.gpc, len(cfg.model.A) - 1)
+    return dataclasses.replace(cfg, gpc=dataclasses.replace(g, t_filter=(1.0,)))
+
+
+def _is_paper(cfg: Config) -> bool:
+    return (cfg.codegen.method in _PAPER_NAMES and cfg.gpc.horizon_rule == "paper"
+            and cfg.gpc.t_filter == (1.0,))
+
+
+def configured_controller_name(cfg: Config) -> str:
+    """The name, among :func:`make_controllers`' keys, of the controller ``cfg`` generates C for.
+
+    One of the paper's rows when ``cfg`` uses the paper's settings for one of
+    its methods, else ``"gpc_tuned"``.
+    """
+    return _PAPER_NAMES[cfg.codegen.method] if _is_paper(cfg) else "gpc_tuned"
+
+
 def make_controllers(cfg: Config, design_cfg: Config | None = None) -> dict:
-    """The six controllers of the comparison, designed from ``design_cfg`` (default ``cfg``)."""
+    """The controllers of the comparison, designed from ``design_cfg`` (default ``cfg``).
+
+    PI without and with the network, Smith, the paper's three GPC methods
+    with the paper's settings (:func:`paper_settings`), and ``gpc_tuned``
+    (the configured method with the configured horizons, λ and T-filter)
+    where that differs from the paper's rows.
+    """
     dc = design_cfg or cfg
     m, g, a = dc.model, dc.gpc, dc.actuator
     kp, ki = pi_tuning(m.A, m.B, dc.T, dc.pi.tau_cl_factor, dc.pi.kp, dc.pi.ti)
-    methods = design_methods(dc)
+    methods = design_methods(paper_settings(dc))
     common = dict(u_min=a.u_min, u_max=a.u_max, window=g.schedule_window, tau_source=g.schedule_tau,
                   d_min=g.d_min, d_max=g.d_max)
 
@@ -122,7 +156,16 @@ def make_controllers(cfg: Config, design_cfg: Config | None = None) -> dict:
                       ("gain_scheduled", "gpc_scheduled")):
         md = methods[key]
         out[name] = GpcController(md.table, scheduled=md.scheduled, name=name, **common)
+    if not _is_paper(dc):
+        out["gpc_tuned"] = configured_controller(dc)
     return out
+
+
+def configured_controller(dc: Config, dtype=np.float64) -> GpcController:
+    """The GPC of ``dc.codegen.method`` with ``dc``'s own settings (the one its C implements)."""
+    from .delays import design_method, gpc_controller
+
+    return gpc_controller(dc, design_method(dc, dc.codegen.method), dtype=dtype, name="gpc_tuned")
 
 
 def run_closed_loop(plant, controller, net: Realisation, r: np.ndarray, u0: float, y0: float) -> LoopResult:

@@ -17,7 +17,7 @@ from .config import Config
 from .controllers import TAU_MAX, GpcController, PiController, SmithPredictor
 from .delays import design_method
 from .errors import CodegenError
-from .network import Realisation, realise
+from .network import BatchMeasurementBuffer, Realisation, realise
 
 __all__ = [
     "CompareError",
@@ -249,6 +249,7 @@ class _BatchGpc:
         self.S_T = np.array(c.S, dtype=np.float64).T.copy()
         self.T_arr = np.array(c.T, dtype=np.float64)
         self.d_arr = np.array(c.d, dtype=np.int64)
+        self.buffer = None if c.buffer is None else BatchMeasurementBuffer(c.buffer.delay, runs)
 
     def reset(self, u0: float, y0: float) -> None:
         c, runs = self.c, self.runs
@@ -259,6 +260,8 @@ class _BatchGpc:
         self.window = _BatchWindow(c.window.n, c.window.d_min, c.window.d_max, runs)
         self.tau = _BatchTau(c.tau_source, runs)
         self.row = np.full(runs, len(c.d) - 1 if c.scheduled else 0, dtype=np.int64)
+        if self.buffer is not None:
+            self.buffer.reset()
 
     def step(self, y: np.ndarray, tau: np.ndarray, new: np.ndarray, r: float) -> np.ndarray:
         c = self.c
@@ -266,9 +269,12 @@ class _BatchGpc:
         if not ok.all():
             y = np.where(ok, y, self.yh[0])
             r = np.where(ok, r, self.r_prev)
-        mask = self.tau.mask(new)
-        if mask.any():
-            self.window.push(mask, tau)
+        if self.buffer is not None:
+            y, _ = self.buffer.read(y, tau, new & ok, self.yh[0])
+        else:
+            mask = self.tau.mask(new)
+            if mask.any():
+                self.window.push(mask, tau)
         self.yh = [y] + self.yh[:-1]
         if self.scheduled:
             self.row = self.window.estimate() - c.d[0]

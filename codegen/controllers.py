@@ -20,6 +20,7 @@ __all__ = [
     "STATUS_MEASUREMENT_MISSING",
     "STATUS_DELAY_CLAMPED",
     "STATUS_NONFINITE_INPUT",
+    "STATUS_BUFFER_GAP",
     "TAU_MAX",
     "WINDOW_MAX",
     "RstTable",
@@ -34,6 +35,7 @@ STATUS_SATURATED = 1
 STATUS_MEASUREMENT_MISSING = 2
 STATUS_DELAY_CLAMPED = 4
 STATUS_NONFINITE_INPUT = 8
+STATUS_BUFFER_GAP = 16  # buffered method: y of sample k − d_b was not received (interpolated or held)
 
 TAU_MAX = 65535  # τ is a uint16_t in C
 WINDOW_MAX = 1000  # keeps 4·Σ τ inside uint32_t
@@ -157,11 +159,18 @@ class GpcController:
        becomes u_min (``not u >= u_min``), so u and the state stay finite.
     7. Δu applied = u − u_prev is shifted into Δuh (anti-windup: the
        history holds what was applied); u_prev = u.
+
+    With ``buffer_delay`` = d_b (the buffered method) step 3 is replaced
+    by the constant-delay receiver :class:`codegen.network.MeasurementBuffer`:
+    the frame (when new and finite) is stored by its sample index k − τ,
+    and the y used is that of sample k − d_b, interpolated or held when it
+    was not received (BUFFER_GAP); the delay window is not used.
     """
 
     def __init__(self, table: RstTable, *, u_min: float, u_max: float, scheduled: bool,
                  window: int = 10, tau_source: str = "message", d_min: int | None = None,
-                 d_max: int | None = None, dtype=np.float64, name: str = "gpc"):
+                 d_max: int | None = None, buffer_delay: int | None = None, dtype=np.float64,
+                 name: str = "gpc"):
         if scheduled and list(table.d) != list(range(table.d[0], table.d[0] + len(table.d))):
             raise ValueError("a scheduled table needs one row per consecutive delay")
         self.name = name
@@ -181,6 +190,11 @@ class GpcController:
         lo = table.d[0] if d_min is None else d_min
         hi = table.d[-1] if d_max is None else d_max
         self.window = DelayWindow(window, lo, hi, tau_source)
+        if buffer_delay is not None and scheduled:
+            raise ValueError("the buffered receiver uses one design row; it cannot be scheduled")
+        from .network import MeasurementBuffer
+
+        self.buffer = None if buffer_delay is None else MeasurementBuffer(int(buffer_delay), cast)
         self.reset()
 
     def reset(self, u0: float = 0.0, y0: float = 0.0) -> None:
@@ -191,6 +205,8 @@ class GpcController:
         self.duh = [c(0.0)] * self.n_du
         self.r_prev = c(y0)
         self.window.reset()
+        if self.buffer is not None:
+            self.buffer.reset()
         self.row = 0 if not self.scheduled else len(self.d) - 1
         self.status = 0
 
@@ -202,14 +218,21 @@ class GpcController:
         c = self._cast
         status = 0
         y, r = c(y), c(r)
-        if not (self._finite(y) and self._finite(r)):
+        finite = self._finite(y) and self._finite(r)
+        if not finite:
             status |= STATUS_NONFINITE_INPUT
             y, r = self.yh[0], self.r_prev
         if not new:
             status |= STATUS_MEASUREMENT_MISSING
         if not 0 <= tau <= TAU_MAX:
             raise ValueError(f"tau must be in 0..{TAU_MAX} (got {tau})")
-        self.window.observe(tau, new)
+        if self.buffer is not None:
+            self.window.seen = self.window.seen or new
+            y, gap = self.buffer.read(y, tau, new and finite, self.yh[0])
+            if gap:
+                status |= STATUS_BUFFER_GAP
+        else:
+            self.window.observe(tau, new)
         if self.scheduled:
             d_hat, clamped = self.window.estimate()
             if clamped:

@@ -5,13 +5,19 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+import numpy as np
+
 from .config import Config
-from .controllers import RstTable, round_half_up_ratio
+from .controllers import GpcController, RstTable, round_half_up_ratio
 from .gpc import DelayDesign, design_delay, design_table
 
-__all__ = ["METHODS", "MethodDesign", "average_delay", "b_tilde", "design_method", "design_methods"]
+__all__ = ["METHODS", "PAPER_METHODS", "MethodDesign", "average_delay", "b_tilde", "buffer_settings",
+           "design_method", "design_methods", "gpc_controller"]
 
-METHODS = ("average", "identification", "gain_scheduled")
+PAPER_METHODS = ("average", "identification", "gain_scheduled")
+"""The paper's three ways to handle the delays (Section 3.3)."""
+METHODS = PAPER_METHODS + ("buffered",)
+"""With the buffered (constant-delay) receiver: y of sample k − d_b, one design row."""
 
 
 @dataclass(frozen=True)
@@ -22,6 +28,7 @@ class MethodDesign:
     B: tuple[float, ...]
     lam: float
     rows: tuple[DelayDesign, ...]
+    buffer_delay: int | None = None  # d_b of the buffered method, else None
 
     @property
     def table(self) -> RstTable:
@@ -49,9 +56,31 @@ def b_tilde(B, d_min: int, d_max: int) -> tuple[float, ...]:
     return (value,) * n
 
 
+def buffer_settings(cfg: Config) -> tuple[int, int]:
+    """(d_b, d) of the buffered method: the receiver's constant delay and the design row's delay.
+
+    d_b defaults to the network's sensor→controller delay bound, so every
+    frame that is not lost has arrived when its sample is read; d defaults
+    to d_b plus half the controller→actuator range (a half rounded up), the
+    middle of the round trips the loop then sees.
+    """
+    g, net = cfg.gpc, cfg.network
+    if net is None:
+        sc_hi, ca_lo, ca_hi = g.d_max // 2, 0, g.d_max - g.d_max // 2
+    elif net.distribution == "trace":
+        sc_hi, ca_lo, ca_hi = max(net.trace_sc), min(net.trace_ca), max(net.trace_ca)
+    elif net.distribution == "constant":
+        sc_hi, ca_lo, ca_hi = net.sc_delay[1], net.ca_delay[1], net.ca_delay[1]
+    else:
+        sc_hi, (ca_lo, ca_hi) = net.sc_delay[1], net.ca_delay
+    d_b = g.buffer_delay if g.buffer_delay >= 0 else sc_hi
+    d = g.buffered_design_delay if g.buffered_design_delay >= 0 else d_b + round_half_up_ratio(ca_lo + ca_hi, 2)
+    return d_b, d
+
+
 def _lam(cfg: Config, method: str) -> float:
     per = {"average": cfg.gpc.lambda_average, "identification": cfg.gpc.lambda_identification,
-           "gain_scheduled": cfg.gpc.lambda_scheduled}[method]
+           "gain_scheduled": cfg.gpc.lambda_scheduled, "buffered": cfg.gpc.lambda_buffered}[method]
     return cfg.gpc.lam if per < 0 else per
 
 
@@ -72,9 +101,20 @@ def design_method(cfg: Config, method: str, check: bool = True, analyse: bool = 
     if method == "gain_scheduled":
         rows = design_table(m.A, m.B, dataclasses.replace(g, lam=lam), cfg.T, check=check, analyse=analyse)
         return MethodDesign(method, m.B, lam, rows)
+    if method == "buffered":
+        d_b, d = buffer_settings(cfg)
+        return MethodDesign(method, m.B, lam, (design_delay(m.A, m.B, d, **common),), buffer_delay=d_b)
     raise ValueError(f"unknown method {method!r} (expected one of {', '.join(METHODS)})")
 
 
 def design_methods(cfg: Config, check: bool = True, analyse: bool = True) -> dict[str, MethodDesign]:
-    """All three methods."""
-    return {m: design_method(cfg, m, check=check, analyse=analyse) for m in METHODS}
+    """The paper's three methods."""
+    return {m: design_method(cfg, m, check=check, analyse=analyse) for m in PAPER_METHODS}
+
+
+def gpc_controller(cfg: Config, md: MethodDesign, *, dtype=np.float64, name: str = "gpc") -> GpcController:
+    """The controller object of one method design, with the config's window, τ rule and limits."""
+    g, a = cfg.gpc, cfg.actuator
+    return GpcController(md.table, u_min=a.u_min, u_max=a.u_max, scheduled=md.scheduled,
+                         window=g.schedule_window, tau_source=g.schedule_tau, d_min=g.d_min, d_max=g.d_max,
+                         buffer_delay=md.buffer_delay, dtype=dtype, name=name)

@@ -21,6 +21,8 @@ __all__ = [
     "realise",
     "newest_received",
     "read_trace",
+    "MeasurementBuffer",
+    "BatchMeasurementBuffer",
 ]
 
 
@@ -234,3 +236,87 @@ def realise(spec: NetworkSpec, n: int, seed: int | None = None) -> Realisation:
     ca_lost = rng.random(n) < spec.loss_ca
     return Realisation(sc_delay=sc.astype(np.int64), ca_delay=ca.astype(np.int64),
                        sc_lost=sc_lost, ca_lost=ca_lost)
+
+
+# --- the buffered (constant-delay) receiver of the controller ---------------------
+
+class MeasurementBuffer:
+    """Measurements kept by sample index; each sample the one of k − d_b is read.
+
+    A delay line indexed by age: after :meth:`read` has aged it, slot a
+    holds y of sample k − a and whether it was received. A new frame of
+    age τ <= d_b goes into slot τ (an older one is too late and dropped).
+    The value read is slot d_b; when that sample was not received (lost,
+    or superseded at the newest-message receiver), it is interpolated on
+    the line from the value read last sample (sample k − d_b − 1) to the
+    oldest received newer sample, of age a < d_b::
+
+        y = prev + (y_a − prev) / (d_b + 1 − a)
+
+    or held (y = prev) when no newer sample is there either. Interpolation
+    and not hold: a newest-message receiver supersedes about half the
+    frames under the default jitter, and holding them would put a
+    staircase on the signal the RST law differentiates. The operations are
+    those of the generated C, in the controller's real type (``cast``).
+    """
+
+    def __init__(self, delay: int, cast=float):
+        if not 0 <= delay <= 1000:
+            raise ValueError(f"buffer delay must be in 0..1000 (got {delay})")
+        self.delay, self.cast = int(delay), cast
+        self.reset()
+
+    def reset(self) -> None:
+        zero = self.cast(0.0)
+        self.y = [zero] * (self.delay + 1)
+        self.have = [False] * (self.delay + 1)
+
+    def read(self, y, tau: int, store: bool, prev) -> tuple[object, bool]:
+        """Age the line, store the frame (when ``store`` and τ <= d_b), return (y of k − d_b, gap)."""
+        c, d = self.cast, self.delay
+        self.y = [c(0.0)] + self.y[:-1]
+        self.have = [False] + self.have[:-1]
+        if store and tau <= d:
+            self.y[tau] = y
+            self.have[tau] = True
+        if self.have[d]:
+            return self.y[d], False
+        for a in range(d - 1, -1, -1):
+            if self.have[a]:
+                return prev + (self.y[a] - prev) / c(d + 1 - a), True
+        return prev, True
+
+
+class BatchMeasurementBuffer:
+    """:class:`MeasurementBuffer` over arrays of runs: the same float64 operations per run."""
+
+    def __init__(self, delay: int, runs: int):
+        self.delay, self.runs = int(delay), int(runs)
+        self.reset()
+
+    def reset(self) -> None:
+        self.y = [np.zeros(self.runs)] * (self.delay + 1)
+        self.have = [np.zeros(self.runs, dtype=bool)] * (self.delay + 1)
+
+    def read(self, y: np.ndarray, tau: np.ndarray, store: np.ndarray,
+             prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        d = self.delay
+        self.y = [np.zeros(self.runs)] + self.y[:-1]
+        self.have = [np.zeros(self.runs, dtype=bool)] + self.have[:-1]
+        store = store & (tau <= d)
+        if store.any():
+            for a in np.unique(tau[store]).tolist():
+                m = store & (tau == a)
+                self.y[a] = np.where(m, y, self.y[a])
+                self.have[a] = self.have[a] | m
+        gap = ~self.have[d]
+        out = np.where(gap, prev, self.y[d])
+        pending = gap.copy()
+        for a in range(d - 1, -1, -1):
+            if not pending.any():
+                break
+            m = pending & self.have[a]
+            if m.any():
+                out = np.where(m, prev + (self.y[a] - prev) / float(d + 1 - a), out)
+                pending &= ~m
+        return out, gap

@@ -51,7 +51,7 @@ NUMERIC_TYPES = {
 }
 
 # Prefix suffixes of `codegen build --all` (one variant per delay method).
-VARIANT_SUFFIXES = {"gain_scheduled": "gs", "average": "avg", "identification": "id"}
+VARIANT_SUFFIXES = {"gain_scheduled": "gs", "average": "avg", "identification": "id", "buffered": "buf"}
 
 # One template per generated file: (template, file name pattern).
 _FILES = (
@@ -66,11 +66,13 @@ _FILES = (
 # checked for collisions between prefixes that share a folder.
 _FUNCTIONS = ("_init", "_reset", "_step")
 _OBJECTS = ("_tables",)
-_STATIC = ("_real_max", "_mul", "_sub", "_add", "_is_finite", "_window_push", "_window_estimate")
+_STATIC = ("_real_max", "_mul", "_sub", "_add", "_div", "_is_finite", "_window_push", "_window_estimate",
+           "_buffer_read")
 _TYPES = ("_real_t", "_in_t", "_out_t", "_instance_t", "_row_t", "_tables_t")
 _MACROS = ("_H", "_TABLES_H", "_N_DELAYS", "_N_Y", "_N_DU", "_WINDOW", "_D_MIN", "_D_MAX",
            "_D_ROW0", "_SCHEDULED", "_TAU_EVERY_SAMPLE", "_STATUS_SATURATED",
-           "_STATUS_MEASUREMENT_MISSING", "_STATUS_DELAY_CLAMPED", "_STATUS_NONFINITE_INPUT")
+           "_STATUS_MEASUREMENT_MISSING", "_STATUS_DELAY_CLAMPED", "_STATUS_NONFINITE_INPUT",
+           "_STATUS_BUFFER_GAP", "_BUFFER_DELAY", "_N_BUF")
 _FILE_SUFFIXES = tuple(pattern[3:] for _, pattern in _FILES)  # ".h", ".c", "_tables.h", ...
 
 # Steps with n_y + n_du up to this are emitted unrolled.
@@ -229,7 +231,7 @@ def _lines(values: Iterable[float], per_line: int) -> list[list[float]]:
 
 def render_context(table: RstTable, *, method: str, scheduled: bool, prefix: str, numeric_type: str,
                    u_min: float, u_max: float, u0: float, y0: float, window: int, tau_source: str,
-                   d_min: int, d_max: int, lam: float) -> dict:
+                   d_min: int, d_max: int, lam: float, buffer_delay: int | None = None) -> dict:
     """Everything the templates see, decided and rounded here.
 
     Parameters
@@ -250,6 +252,8 @@ def render_context(table: RstTable, *, method: str, scheduled: bool, prefix: str
         Delay window N, ``message`` or ``age``, and the clamp range of d̂.
     lam : float
         Control weight (provenance only).
+    buffer_delay : int or None
+        d_b of the buffered method (its constant-delay receiver); None otherwise.
 
     Returns
     -------
@@ -284,6 +288,10 @@ def render_context(table: RstTable, *, method: str, scheduled: bool, prefix: str
         raise RenderError(f"a scheduled table needs one row per delay {d_min}..{d_max} (got d = {table.d})")
     if not scheduled and n_rows != 1:
         raise RenderError(f"an unscheduled method has one row (got {n_rows})")
+    if (buffer_delay is not None) != (method == "buffered"):
+        raise RenderError("buffer_delay is given exactly for the buffered method")
+    if buffer_delay is not None and (scheduled or not 0 <= buffer_delay <= 1000):
+        raise RenderError(f"the buffered method has one row and 0 <= d_b <= 1000 (got {buffer_delay})")
     for r, row in enumerate(table.R):
         if float(row[0]) != 1.0:
             raise RenderError(f"row {r}: R[0] must be 1 (got {row[0]!r})")
@@ -324,6 +332,8 @@ def render_context(table: RstTable, *, method: str, scheduled: bool, prefix: str
         "S": S,
         "R": R,
     }
+    if buffer_delay is not None:
+        design["buffer_delay"] = int(buffer_delay)
     real_max = float(np.finfo(np_type).max)
     # Short histories are unrolled (the loop overhead would double the step's
     # cost); long ones stay loops, with the shift fused into the sum.
@@ -363,6 +373,8 @@ def render_context(table: RstTable, *, method: str, scheduled: bool, prefix: str
         "y_index": list(range(n_y)) if unroll else [],
         "du_index": list(range(n_du)) if unroll else [],
         "table_bytes": table_bytes,
+        "buffered": buffer_delay is not None,
+        "buffer_delay": -1 if buffer_delay is None else int(buffer_delay),
     }
 
 

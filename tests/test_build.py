@@ -41,6 +41,7 @@ _MAIN = r"""
 #include "clutch_gpc_gs.h"
 #include "clutch_gpc_avg.h"
 #include "clutch_gpc_id.h"
+#include "clutch_gpc_buf.h"
 
 #define RUN(P, inst, k, out) do { \
         P##_in_t in_; \
@@ -54,6 +55,8 @@ int main(void)
     clutch_gpc_gs_instance_t g1, g2;
     clutch_gpc_avg_instance_t a1, a2;
     clutch_gpc_id_instance_t i1, i2;
+    clutch_gpc_buf_instance_t b1;
+    clutch_gpc_buf_out_t bo;
     clutch_gpc_gs_out_t go;
     clutch_gpc_avg_out_t ao;
     clutch_gpc_id_out_t io;
@@ -61,9 +64,12 @@ int main(void)
     clutch_gpc_gs_init(&g1); clutch_gpc_gs_init(&g2);
     clutch_gpc_avg_init(&a1); clutch_gpc_avg_init(&a2);
     clutch_gpc_id_init(&i1); clutch_gpc_id_init(&i2);
+    clutch_gpc_buf_init(&b1);
     for (k = 0u; k < 1000u; ++k) {
         RUN(clutch_gpc_gs, g1, k, go); RUN(clutch_gpc_avg, a1, k, ao); RUN(clutch_gpc_id, i1, k, io);
-        if (go.u < (clutch_gpc_gs_real_t)0.0f || ao.row != 0u || io.delay != CLUTCH_GPC_ID_D_ROW0) {
+        RUN(clutch_gpc_buf, b1, k, bo);
+        if (go.u < (clutch_gpc_gs_real_t)0.0f || ao.row != 0u || io.delay != CLUTCH_GPC_ID_D_ROW0
+                || bo.delay != CLUTCH_GPC_BUF_D_ROW0) {
             return 1;
         }
     }
@@ -84,7 +90,7 @@ def test_every_variant_compiles_warning_free_and_links_side_by_side(tmp_path, co
         (tmp_path / name).write_text(text)
     (tmp_path / "main.c").write_text(_MAIN)
     sources = sorted(str(p) for p in tmp_path.glob("clutch_gpc_*.c"))
-    assert len(sources) == 6
+    assert len(sources) == 8  # four methods, two .c each
     exe = tmp_path / "prog"
     proc = subprocess.run([cc, *STRICT, "-I", str(tmp_path), *sources, str(tmp_path / "main.c"), "-o", str(exe)],
                           capture_output=True, text=True)
@@ -108,7 +114,7 @@ def test_variants_are_named_after_the_method():
     cfg = _cfg()
     assert variants(cfg) == [("gain_scheduled", "clutch_gpc")]
     assert variants(cfg, True) == [("gain_scheduled", "clutch_gpc_gs"), ("average", "clutch_gpc_avg"),
-                                   ("identification", "clutch_gpc_id")]
+                                   ("identification", "clutch_gpc_id"), ("buffered", "clutch_gpc_buf")]
 
 
 # --- writing and checking --------------------------------------------------------
@@ -147,10 +153,10 @@ def test_cli_check_exit_status_and_diff(tmp_path, capsys):
     cap = capsys.readouterr()
     assert "\n-    /* 5. acc  = T r" in cap.out and "\n+    /* 5. acc = T r" in cap.out
     assert "differs" in cap.err and "codegen build" in cap.err
-    # --all writes the three variants; --check --all sees them as current.
+    # --all writes the four variants; --check --all sees them as current.
     assert main(["build", "--config", str(CONFIG), "--out", str(tmp_path / "all"), "--all"]) == 0
     assert main(["build", "--config", str(CONFIG), "--out", str(tmp_path / "all"), "--all", "--check"]) == 0
-    assert len(list((tmp_path / "all").glob("clutch_gpc_*"))) == 12
+    assert len(list((tmp_path / "all").glob("clutch_gpc_*"))) == 16
 
 
 def test_cli_errors_are_one_line_with_exit_status_2(tmp_path, capsys):

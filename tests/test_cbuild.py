@@ -16,7 +16,7 @@ from tools import need_tool
 from codegen.build import render_all
 from codegen.config import load_config
 from codegen.controllers import GpcController
-from codegen.delays import design_method
+from codegen.delays import design_method, gpc_controller
 from codegen.render import VARIANT_SUFFIXES, c_real_literal
 from verify.cbuild import CBuildError, build_module, cdef_from_header
 from verify.twin import CBinding, compare_steps
@@ -104,10 +104,7 @@ def compare(lib, ffi, prefix: str, twin: GpcController, numeric_type: str, input
 
 def _twin(cfg, method: str, numeric_type: str) -> GpcController:
     md = design_method(cfg, method, check=False, analyse=False)
-    g = cfg.gpc
-    return GpcController(md.table, u_min=cfg.actuator.u_min, u_max=cfg.actuator.u_max,
-                         scheduled=md.scheduled, window=g.schedule_window, tau_source=g.schedule_tau,
-                         dtype=REAL[numeric_type])
+    return gpc_controller(cfg, md, dtype=REAL[numeric_type])
 
 
 # --- cdef -----------------------------------------------------------------------

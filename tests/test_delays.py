@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 from codegen.config import load_config
 from codegen.delays import (
     METHODS,
+    PAPER_METHODS,
     average_delay,
     b_tilde,
     design_method,
@@ -108,7 +109,7 @@ def test_lambda_per_method_overrides_the_common_one():
     gpc = dataclasses.replace(CFG.gpc, lambda_identification=1e-7, lambda_scheduled=3e-4)
     cfg = dataclasses.replace(CFG, gpc=gpc)
     mds = design_methods(cfg, check=False, analyse=False)
-    assert tuple(mds) == METHODS
+    assert tuple(mds) == PAPER_METHODS
     assert mds["average"].lam == CFG.gpc.lam
     assert mds["identification"].lam == 1e-7 and mds["identification"].rows[0].lam == 1e-7
     assert mds["gain_scheduled"].lam == 3e-4

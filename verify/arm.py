@@ -103,6 +103,7 @@ TOOL_PACKAGES = {
 _REALS = {"float32": (np.float32, np.uint32), "float64": (np.float64, np.uint64)}
 _KIND_STEP, _KIND_RESET = 0, 1
 _FLAG_STATE = 1
+_FLAG_BUFFERED = 2  # response only: the buffered-method state layout
 _IN_MAGIC, _OUT_MAGIC, _VERSION = b"GPCI", b"GPCO", 1
 _OUT_HEADER = np.dtype([("magic", "S4"), ("version", "<u2"), ("real_size", "<u2"), ("flags", "<u4"),
                         ("n_y", "<u4"), ("n_du", "<u4"), ("window", "<u4")])
@@ -185,12 +186,19 @@ def _check_args(c_dir: Path | str, prefix: str, real: str | None) -> tuple[Path,
     return c_dir, real, files
 
 
+def _is_buffered(c_dir: Path, prefix: str) -> bool:
+    """Whether the header is a buffered-method variant (its instance keeps the receive buffer)."""
+    text = (Path(c_dir) / f"{prefix}.h").read_text(encoding="utf-8")
+    return re.search(rf"^\s*#\s*define\s+{re.escape(prefix.upper())}_BUFFER_DELAY\b", text, re.M) is not None
+
+
 def _build_runner(cc: str, flags: Sequence[str], c_dir: Path | str, prefix: str, real: str | None,
                   work_dir: Path | str, tag: str) -> Path:
     c_dir, real, files = _check_args(c_dir, prefix, real)
     cc_path = find_tool(cc)
     real_size = np.dtype(_REALS[real][0]).itemsize
-    defines = (f"-DGPC_PREFIX={prefix}", f'-DGPC_HEADER="{prefix}.h"', f"-DGPC_REAL_SIZE={real_size}")
+    defines = (f"-DGPC_PREFIX={prefix}", f'-DGPC_HEADER="{prefix}.h"', f"-DGPC_REAL_SIZE={real_size}",
+               f"-DGPC_BUFFERED={int(_is_buffered(c_dir, prefix))}")
     all_flags = (*flags, *STRICT_FLAGS, *defines)
     key = {
         "builder": BUILDER_VERSION,
@@ -279,8 +287,12 @@ def _stimulus_dtype(real: str) -> np.dtype:
     return np.dtype([("kind", "u1"), ("new", "u1"), ("tau", "<u2"), ("a", f), ("b", f)])
 
 
-def _state_dtype(real: str, n_y: int, n_du: int, window: int) -> np.dtype:
+def _state_dtype(real: str, n_y: int, n_du: int, window: int, buffered: bool = False) -> np.dtype:
     f = np.dtype(_REALS[real][0]).newbyteorder("<")
+    if buffered:  # ``window`` is then N_BUF
+        return np.dtype([("yh", f, (n_y,)), ("duh", f, (n_du,)), ("u_prev", f), ("r_prev", f),
+                         ("yb", f, (window,)), ("row", "<u4"), ("status", "<u4"), ("yb_have", "u1", (window,)),
+                         ("seen", "u1")])
     return np.dtype([("yh", f, (n_y,)), ("duh", f, (n_du,)), ("u_prev", f), ("r_prev", f),
                      ("tau_sum", "<u4"), ("row", "<u4"), ("status", "<u4"), ("tau_ring", "<u2", (window,)),
                      ("tau_pos", "<u2"), ("tau_count", "<u2"), ("seen", "u1")])
@@ -386,7 +398,8 @@ def decode_outputs(data: bytes) -> RunnerOutputs:
     real = {4: "float32", 8: "float64"}.get(int(h["real_size"]))
     if real is None:
         raise RunnerError(f"runner response has real size {int(h['real_size'])}")
-    state = (_state_dtype(real, int(h["n_y"]), int(h["n_du"]), int(h["window"]))
+    state = (_state_dtype(real, int(h["n_y"]), int(h["n_du"]), int(h["window"]),
+                          bool(int(h["flags"]) & _FLAG_BUFFERED))
              if int(h["flags"]) & _FLAG_STATE else None)
     dt = _output_dtype(real, state)
     body = data[hs:]
@@ -508,7 +521,9 @@ def twin_outputs(twin, y, tau, new, r, *, u0: float = 0.0, y0: float = 0.0,
     delay, row, status = (np.empty(n, dtype=np.uint32) for _ in range(3))
     st = None
     if state:
-        st = np.zeros(n, dtype=_state_dtype(real, twin.n_y, twin.n_du, twin.window.n))
+        buf = twin.buffer
+        st = np.zeros(n, dtype=_state_dtype(real, twin.n_y, twin.n_du, twin.window.n if buf is None
+                                            else buf.delay + 1, buf is not None))
     twin.reset(u0, y0)
     with np.errstate(over="ignore", invalid="ignore"):  # huge finite inputs overflow on purpose
         for k in range(n):
@@ -520,9 +535,12 @@ def twin_outputs(twin, y, tau, new, r, *, u0: float = 0.0, y0: float = 0.0,
                 s["yh"] = twin.yh
                 s["duh"] = twin.duh
                 s["u_prev"], s["r_prev"] = twin.u_prev, twin.r_prev
-                s["tau_sum"], s["row"], s["status"] = w.total, twin.row, twin.status
-                s["tau_ring"] = w.ring
-                s["tau_pos"], s["tau_count"], s["seen"] = w.pos, w.count, twin.seen
+                s["row"], s["status"], s["seen"] = twin.row, twin.status, twin.seen
+                if buf is not None:
+                    s["yb"], s["yb_have"] = buf.y, buf.have
+                else:
+                    s["tau_sum"], s["tau_ring"] = w.total, w.ring
+                    s["tau_pos"], s["tau_count"] = w.pos, w.count
     return RunnerOutputs(real, u, delay, row, status, st)
 
 

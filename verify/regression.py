@@ -71,6 +71,7 @@ from codegen.config import Config
 from codegen.controllers import TAU_MAX, DelayWindow
 from codegen.delays import MethodDesign, design_method
 from codegen.gpc import DelayDesign
+from codegen.network import MeasurementBuffer
 
 from .scenarios import Scenario
 
@@ -97,8 +98,10 @@ class DesignGpc:
     """
 
     def __init__(self, rows: Sequence[DelayDesign], *, u_min: float, u_max: float, scheduled: bool,
-                 window: int, tau_source: str, d_min: int, d_max: int):
+                 window: int, tau_source: str, d_min: int, d_max: int, buffer_delay: int | None = None):
         self.scheduled, self.tau_source = scheduled, tau_source
+        # The buffered receiver's integer logic and interpolation, in float64 (shared with the twin).
+        self.buffer = None if buffer_delay is None else MeasurementBuffer(buffer_delay, float)
         self.u_min, self.u_max = float(u_min), float(u_max)
         self.d0 = rows[0].d
         self.n_y = max(len(r.F[0]) for r in rows)
@@ -122,6 +125,8 @@ class DesignGpc:
         self.duh = [0.0] * self.n_h
         self.r_prev = float(y0)
         self.window.reset()
+        if self.buffer is not None:
+            self.buffer.reset()
         self.row = len(self.terms) - 1 if self.scheduled else 0
         self._rec_y: list = []
         self._rec_du: list = []
@@ -135,11 +140,15 @@ class DesignGpc:
 
     def step(self, y, tau: int, new: bool, r):
         y, r = float(y), float(r)
-        if not (math.isfinite(y) and math.isfinite(r)):
+        finite = math.isfinite(y) and math.isfinite(r)
+        if not finite:
             y, r = self.yh[0], self.r_prev
         if not 0 <= tau <= TAU_MAX:
             raise ValueError(f"tau must be in 0..{TAU_MAX} (got {tau})")
-        self.window.observe(tau, new)
+        if self.buffer is not None:
+            y, _ = self.buffer.read(y, tau, new and finite, self.yh[0])
+        else:
+            self.window.observe(tau, new)
         if self.scheduled:
             self.row = self.window.estimate()[0] - self.d0
         yh = self.yh
@@ -183,7 +192,7 @@ def design_controller(cfg: Config, method: str, md: MethodDesign | None = None) 
     md = md or design_method(cfg, method, check=False, analyse=False)
     g, a = cfg.gpc, cfg.actuator
     c = DesignGpc(md.rows, u_min=a.u_min, u_max=a.u_max, scheduled=md.scheduled, window=g.schedule_window,
-                  tau_source=g.schedule_tau, d_min=g.d_min, d_max=g.d_max)
+                  tau_source=g.schedule_tau, d_min=g.d_min, d_max=g.d_max, buffer_delay=md.buffer_delay)
     c.reset(cfg.model.u0, cfg.model.y0)
     return c
 

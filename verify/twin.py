@@ -25,13 +25,14 @@ import numpy as np
 
 from codegen.config import Config
 from codegen.controllers import (
+    STATUS_BUFFER_GAP,
     STATUS_DELAY_CLAMPED,
     STATUS_MEASUREMENT_MISSING,
     STATUS_NONFINITE_INPUT,
     STATUS_SATURATED,
     GpcController,
 )
-from codegen.delays import design_method
+from codegen.delays import METHODS, design_method, gpc_controller
 from codegen.errors import CodegenError
 
 from .cbuild import find_prefixes
@@ -71,6 +72,9 @@ _TWIN_FIELDS = {
     "tau_ring": "*w.ring", "tau_sum": "w.total", "tau_pos": "w.pos", "tau_count": "w.count",
     "seen": "t.seen", "row": "t.row", "status": "t.status",
 }
+# The buffered method keeps the receive buffer instead of the delay window.
+_BUFFERED_FIELDS = {k: v for k, v in _TWIN_FIELDS.items() if not k.startswith("tau_")}
+_BUFFERED_FIELDS.update({"yb": "*t.buffer.y", "yb_have": "*t.buffer.have"})
 _OUT_FIELDS = {"u": "u", "delay": "t.active_delay", "row": "t.row", "status": "t.status"}
 
 
@@ -121,18 +125,24 @@ def expected_macros(cfg: Config, method: str) -> dict[str, int]:
     """The header macros that the config's design implies for ``method``."""
     md = design_method(cfg, method, check=False, analyse=False)
     t, g = md.table, cfg.gpc
-    return {
+    out = {
         "N_DELAYS": len(t.d), "N_Y": t.n_y, "N_DU": t.n_du, "WINDOW": g.schedule_window,
         "D_MIN": g.d_min, "D_MAX": g.d_max, "D_ROW0": t.d[0], "SCHEDULED": int(md.scheduled),
         "TAU_EVERY_SAMPLE": int(g.schedule_tau == "age"),
         "STATUS_SATURATED": STATUS_SATURATED, "STATUS_MEASUREMENT_MISSING": STATUS_MEASUREMENT_MISSING,
         "STATUS_DELAY_CLAMPED": STATUS_DELAY_CLAMPED, "STATUS_NONFINITE_INPUT": STATUS_NONFINITE_INPUT,
     }
+    if md.buffer_delay is not None:
+        out.update({"STATUS_BUFFER_GAP": STATUS_BUFFER_GAP, "BUFFER_DELAY": md.buffer_delay,
+                    "N_BUF": md.buffer_delay + 1})
+    return out
 
 
 def _infer_method(macros: dict[str, int], cfg: Config) -> str | None:
     if macros.get("SCHEDULED") == 1:
         return "gain_scheduled"
+    if "BUFFER_DELAY" in macros:
+        return "buffered"
     fits = [m for m in ("average", "identification")
             if all(macros.get(k) == v for k, v in expected_macros(cfg, m).items()
                    if k in ("N_DELAYS", "N_DU", "D_ROW0"))]
@@ -174,7 +184,7 @@ def detect_variants(c_dir: Path | str, cfg: Config) -> list[CVariant]:
             prov = {"tool": prov_m["tool"], "sha256": prov_m["sha"], "method": prov_m["method"],
                     "numeric_type": prov_m["type"]}
             method = prov["method"]
-            if method not in ("gain_scheduled", "average", "identification"):
+            if method not in METHODS:
                 raise VerifyError(f"{path}: provenance names an unknown method {method!r}")
         else:
             method = _infer_method(macros, cfg)
@@ -204,10 +214,7 @@ def interface_problems(variant: CVariant, cfg: Config) -> list[str]:
 def make_twin(cfg: Config, method: str, numeric_type: str) -> GpcController:
     """The bit-exact reference of ``method`` in ``numeric_type``, from the config's design."""
     md = design_method(cfg, method, check=False, analyse=False)
-    g, a = cfg.gpc, cfg.actuator
-    return GpcController(md.table, u_min=a.u_min, u_max=a.u_max, scheduled=md.scheduled,
-                         window=g.schedule_window, tau_source=g.schedule_tau, dtype=REAL[numeric_type],
-                         name=f"twin_{method}_{numeric_type}")
+    return gpc_controller(cfg, md, dtype=REAL[numeric_type], name=f"twin_{method}_{numeric_type}")
 
 
 # --- struct layouts ----------------------------------------------------------------
@@ -342,13 +349,15 @@ class CBinding:
             raise VerifyError(f"{prefix}: the compiled C lacks a public name: {exc}") from None
         real = f"{prefix}_real_t"
         self.state = StructLayout.of(ffi, f"{prefix}_instance_t", real, numeric_type)
+        buffered = any(f.name == "yb" for f in self.state.fields)
         self.outputs = StructLayout.of(ffi, f"{prefix}_out_t", real, numeric_type)
         self.inst_buf = ffi.buffer(self.inst)
         self.out_buf = ffi.buffer(self.out)
         env = {"__builtins__": {}}
         # The expressions come from the fixed tables above, selected by the
         # C field names (checked against them), never from file contents.
-        self.state_fn = eval("lambda t, w: " + self.state.values_expr(_TWIN_FIELDS), env)
+        fields = _BUFFERED_FIELDS if buffered else _TWIN_FIELDS
+        self.state_fn = eval("lambda t, w: " + self.state.values_expr(fields), env)
         self.out_fn = eval("lambda t, u: " + self.outputs.values_expr(_OUT_FIELDS), env)
 
     def twin_state_bytes(self, twin: GpcController) -> bytes:

@@ -30,6 +30,10 @@
  *           real yh[N_Y], real duh[N_DU], real u_prev, real r_prev,
  *           u32 tau_sum, u32 row, u32 status, u16 tau_ring[WINDOW],
  *           u16 tau_pos, u16 tau_count, u8 seen
+ *   A buffered-method build (-DGPC_BUFFERED=1) sets bit 1 of the response
+ *   flags, WINDOW is then N_BUF and the state reads
+ *           real yh[N_Y], real duh[N_DU], real u_prev, real r_prev,
+ *           real yb[N_BUF], u32 row, u32 status, u8 yb_have[N_BUF], u8 seen
  *
  * Exit status: 0 on success, 2 on a malformed stimulus, 3 on an I/O error.
  */
@@ -49,6 +53,15 @@
 #define GPC_CAT_(a, b) a##b
 #define GPC_CAT(a, b) GPC_CAT_(a, b)
 #define GPC_NAME(suffix) GPC_CAT(GPC_PREFIX, suffix)
+
+#ifndef GPC_BUFFERED
+#define GPC_BUFFERED 0
+#endif
+#if GPC_BUFFERED
+#define RUNNER_FLAG_BUFFERED 2u
+#else
+#define RUNNER_FLAG_BUFFERED 0u
+#endif
 
 typedef GPC_NAME(_real_t) real_t;
 typedef GPC_NAME(_instance_t) instance_t;
@@ -126,6 +139,17 @@ static size_t put_state(unsigned char *buf, size_t pos, const instance_t *inst)
     }
     put_real(buf, &pos, inst->u_prev);
     put_real(buf, &pos, inst->r_prev);
+#if GPC_BUFFERED
+    for (i = 0u; i < N_OF(inst->yb); ++i) {
+        put_real(buf, &pos, inst->yb[i]);
+    }
+    put_u32(buf, &pos, inst->row);
+    put_u32(buf, &pos, inst->status);
+    for (i = 0u; i < N_OF(inst->yb_have); ++i) {
+        buf[pos] = inst->yb_have[i] ? 1u : 0u;
+        pos += 1u;
+    }
+#else
     put_u32(buf, &pos, inst->tau_sum);
     put_u32(buf, &pos, inst->row);
     put_u32(buf, &pos, inst->status);
@@ -134,6 +158,7 @@ static size_t put_state(unsigned char *buf, size_t pos, const instance_t *inst)
     }
     put_u16(buf, &pos, inst->tau_pos);
     put_u16(buf, &pos, inst->tau_count);
+#endif
     buf[pos] = inst->seen ? 1u : 0u;
     return pos + 1u;
 }
@@ -171,10 +196,14 @@ static int run(FILE *in, FILE *out)
     pos = 4u;
     put_u16(obuf, &pos, (uint16_t)RUNNER_VERSION);
     put_u16(obuf, &pos, (uint16_t)sizeof(real_t));
-    put_u32(obuf, &pos, flags);
+    put_u32(obuf, &pos, flags | RUNNER_FLAG_BUFFERED);
     put_u32(obuf, &pos, (uint32_t)N_OF(inst.yh));
     put_u32(obuf, &pos, (uint32_t)N_OF(inst.duh));
+#if GPC_BUFFERED
+    put_u32(obuf, &pos, (uint32_t)N_OF(inst.yb));
+#else
     put_u32(obuf, &pos, (uint32_t)N_OF(inst.tau_ring));
+#endif
     if (fwrite(obuf, 1u, pos, out) != pos) {
         return fail(3, "cannot write the response");
     }
