@@ -91,7 +91,8 @@ def design_method(cfg: Config, method: str, check: bool = True, analyse: bool = 
     g, m = cfg.gpc, cfg.model
     lam = _lam(cfg, method)
     common = dict(hc=g.hc, hi_after_delay=g.hi_after_delay, hp_after_delay=g.hp_after_delay,
-                  lam=lam, alpha=g.reference_alpha, T_s=cfg.T, check=check, analyse=analyse)
+                  lam=lam, alpha=g.reference_alpha, T_s=cfg.T, check=check, analyse=analyse,
+                  t_filter=g.t_filter)
     if method == "average":
         d = average_delay(g.d_min, g.d_max)
         return MethodDesign(method, m.B, lam, (design_delay(m.A, m.B, d, **common),))

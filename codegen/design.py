@@ -38,6 +38,9 @@ class Design:
     u0: float
     y0: float
     delays: tuple[DelayDesign, ...]
+    # The T-filter T(q⁻¹) of every row ((1.0,): none) and gpc.horizon_rule.
+    t_filter: tuple[float, ...] = (1.0,)
+    horizon_rule: str = "paper"
 
 
 def build_design(cfg: Config, check: bool = True) -> Design:
@@ -56,6 +59,7 @@ def build_design(cfg: Config, check: bool = True) -> Design:
         hi_after_delay=g.hi_after_delay, hp_after_delay=g.hp_after_delay,
         reference_alpha=g.reference_alpha, u_min=cfg.actuator.u_min, u_max=cfg.actuator.u_max,
         y_unit=m.y_unit, u_unit=m.u_unit, model_source=m.source, u0=m.u0, y0=m.y0, delays=rows,
+        t_filter=tuple(float(v) for v in g.t_filter), horizon_rule=g.horizon_rule,
     )
 
 
@@ -110,8 +114,10 @@ def design_to_dict(design: Design) -> dict:
             "hp": f"d + {design.hp_after_delay}",
             "hi_after_delay": design.hi_after_delay,
             "hp_after_delay": design.hp_after_delay,
+            "horizon_rule": design.horizon_rule,
         },
         "reference_alpha": design.reference_alpha,
+        "t_filter": [float(v) for v in design.t_filter],
         "actuator": {"u_min": design.u_min, "u_max": design.u_max},
         "delays": [_row(r) for r in design.delays],
     }

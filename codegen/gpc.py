@@ -1,4 +1,36 @@
-"""GPC design: CARIMA predictor, Diophantine recursion, gains, RST form and closed-loop checks."""
+"""GPC design: CARIMA predictor, Diophantine recursion, gains, RST form and closed-loop checks.
+
+The T-filter (observer polynomial, Clarke, Mohtadi & Tuffs) enters through
+the CARIMA model with coloured noise::
+
+    A y(k) = q^(−d) B u(k−1) + T e(k)/Δ,     Ã = ΔA,   T monic, stable.
+
+Diophantine identities, for j = hi..hp (j_a = j − d)::
+
+    T   = E_j Ã + q^(−j) F_j             E_j: first j terms of T/Ã; deg F_j = max(na, nt − j)
+    E_j B = G_j T + q^(−j_a) Γ_j         G_j: first j_a terms of B/Ã (the step response)
+
+F_j follows from the Camacho–Bordons recursion started from F_0 = T
+(:func:`diophantine`).  G_j does not depend on T, so neither do the G
+matrix and γ.  The prediction with the filtered signals y_f = y/T and
+Δu_f = Δu/T is ŷ(k+j) = F_j y_f(k) + Γ_j Δu_f(k−1) + G_j Δu(future).  With
+w(k+j) = α^j y(k) + (1 − α^j) r(k) and Δu(k) = Σ γ_j (w(k+j) − free
+response), multiplying by T gives the incremental RST law the C runs
+(unchanged structure)::
+
+    R = T + q⁻¹ Σ γ_j Γ_j           (monic, max(nt + 1, d + nb + 1) coefficients)
+    S = Σ γ_j (F_j − α^j T)          (max(na + 1, nt + 1) coefficients)
+    T_ref = T(1)·Σ γ_j (1 − α^j)      (the one reference coefficient, ``DelayDesign.T``)
+
+F_j(1) = T(1), so S(1) = T_ref: no steady-state error.  The closed-loop
+polynomial is A·Δ·R + q^(−d−1)·B·S = T·P_c, P_c that of the same design
+with T = 1: the T roots are closed-loop poles.  The reference enters as
+the scalar T_ref·r(k) (equivalently, the filtered law with the setpoint
+T(1)·r/T), so T's poles also shape the setpoint response
+y/r = T_ref·q^(−d−1)B/(T·P_c).  That is deliberate: it keeps the C's single
+reference coefficient.  T = 1 (the default) takes the original code path
+and gives the original designs bit for bit.
+"""
 
 from __future__ import annotations
 
@@ -64,9 +96,11 @@ class DelayDesign:
 
         R(q⁻¹) Δu(k) = T[0]·r(k) − S(q⁻¹) y(k),     u(k) = u(k−1) + Δu(k)
 
-    with ``R = (1, r1, …)`` monic, of length d + nb + 1, acting on Δu(k),
-    Δu(k−1), …; ``S`` of length na + 1 acting on y(k), y(k−1), …; ``T`` a
-    single coefficient.  S(1) = T[0], so the loop has no steady-state error.
+    with ``R = (1, r1, …)`` monic, of length max(d + nb, nt) + 1, acting on
+    Δu(k), Δu(k−1), …; ``S`` of length max(na, nt) + 1 acting on y(k),
+    y(k−1), …; ``T`` a single coefficient.  S(1) = T[0], so the loop has no
+    steady-state error.  nt is the degree of the T-filter ``t_filter`` (0
+    without one); see the module docstring for R, S and T with a T-filter.
 
     Attributes
     ----------
@@ -78,15 +112,21 @@ class DelayDesign:
     gamma : tuple of float
         First row of (GᵀG + λI)⁻¹Gᵀ, one weight per j = hi..hp.
     F : tuple of tuple of float
-        F_j for j = hi..hp (coefficients of y(k), y(k−1), …, y(k−na)).
+        F_j for j = hi..hp (coefficients of y(k), y(k−1), …, y(k−na)); with a
+        T-filter of y_f(k), y_f(k−1), … (y_f = y/T), max(na, nt) + 1 of them.
     H : tuple of tuple of float
-        H_j for j = hi..hp (coefficients of Δu(k−1), …, Δu(k−d−nb)).
+        H_j for j = hi..hp (coefficients of Δu(k−1), …, Δu(k−d−nb)); with a
+        T-filter Γ_j, coefficients of Δu_f(k−1), … (Δu_f = Δu/T),
+        max(d + nb, nt) of them.
     G : tuple of tuple of float
         Forced-response matrix: ``G[j−hi][m]`` multiplies Δu(k+m).
     R, S, T : tuple of float
         The RST polynomials in q⁻¹ (see above).
+    t_filter : tuple of float
+        The T-filter T(q⁻¹), monic; ``(1.0,)`` is none (the paper).
     poles : tuple of complex or None
-        Roots (in z) of P = AΔR + q^(−d−1)BS, largest modulus first.
+        Roots (in z) of P = AΔR + q^(−d−1)BS, largest modulus first (with a
+        T-filter they include the roots of T).
         None (as are the fields below) when the design was not analysed.
     spectral_radius, stability_margin : float or None
         max |pole| and 1 − max |pole|.
@@ -115,6 +155,7 @@ class DelayDesign:
     stability_margin: float | None = None
     gain_margin: float | None = None
     phase_margin_deg: float | None = None
+    t_filter: tuple[float, ...] = (1.0,)
 
 
 # --- validation ----------------------------------------------------------------
@@ -129,6 +170,22 @@ def _model(A: Sequence[float], B: Sequence[float]) -> tuple[np.ndarray, np.ndarr
     if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
         raise DesignError("A and B must hold finite numbers")
     return A, B
+
+
+def _t_filter(t: Sequence[float]) -> np.ndarray:
+    """The T-filter as an array: monic, finite, its roots strictly inside the unit circle."""
+    t = np.asarray(t, dtype=float).ravel()
+    if t.size < 1 or t[0] != 1.0:
+        raise DesignError(f"t_filter must be monic (t_filter[0] = 1), got {t.tolist()!r}")
+    if not np.all(np.isfinite(t)):
+        raise DesignError("t_filter must hold finite numbers")
+    if t.size > 1:
+        rho = float(np.max(np.abs(np.roots(t))))
+        if not rho < 1.0:
+            # y/T and Δu/T must be stable filters; the roots of T are closed-loop poles.
+            raise DesignError(
+                f"t_filter roots must lie inside the unit circle (largest |root| {rho:.6g})")
+    return t
 
 
 def _check_horizons(hc: int, hi_after_delay: int, hp_after_delay: int, lam: float,
@@ -151,12 +208,14 @@ def _check_horizons(hc: int, hi_after_delay: int, hp_after_delay: int, lam: floa
 
 # --- the recursions ------------------------------------------------------------
 
-def diophantine(A: Sequence[float], n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Solve 1 = E_j(q⁻¹) Ã(q⁻¹) + q^(−j) F_j(q⁻¹), Ã = (1 − q⁻¹)A, for j = 0..n.
+def diophantine(A: Sequence[float], n: int,
+                T: Sequence[float] = (1.0,)) -> tuple[np.ndarray, np.ndarray]:
+    """Solve T = E_j(q⁻¹) Ã(q⁻¹) + q^(−j) F_j(q⁻¹), Ã = (1 − q⁻¹)A, for j = 0..n.
 
-    The recursion of Camacho & Bordons: F_0 = 1, F_(j+1),i = F_j,(i+1) − F_j,0·ã_(i+1),
+    The recursion of Camacho & Bordons: F_0 = T, F_(j+1),i = F_j,(i+1) − F_j,0·ã_(i+1),
     and E_(j+1) = E_j + F_j,0·q^(−j).  E_j is therefore the first j terms of
-    the series 1/Ã, which is returned once.
+    the series T/Ã, which is returned once.  F_j has degree max(na, nt − j);
+    every row is stored with max(na, nt) + 1 coefficients (zeros beyond).
 
     Parameters
     ----------
@@ -164,25 +223,32 @@ def diophantine(A: Sequence[float], n: int) -> tuple[np.ndarray, np.ndarray]:
         Monic A(q⁻¹), length na + 1.
     n : int
         Largest j.
+    T : sequence of float
+        T(q⁻¹) (the T-filter), length nt + 1; the default 1 is the paper's C = 1.
 
     Returns
     -------
     e : ndarray, shape (n,)
-        Coefficients of the series 1/Ã; E_j = e[:j].
-    F : ndarray, shape (n + 1, na + 1)
-        ``F[j]`` holds F_j (coefficients of q⁰..q^(−na)).
+        Coefficients of the series T/Ã; E_j = e[:j].
+    F : ndarray, shape (n + 1, max(na, nt) + 1)
+        ``F[j]`` holds F_j (coefficients of q⁰..q^(−max(na, nt))).
 
     Examples
     --------
     >>> e, F = diophantine([1.0, -0.5], 3)
     >>> F[1].tolist()
     [1.5, -0.5]
+    >>> e, F = diophantine([1.0, -0.5], 3, T=[1.0, -0.8])
+    >>> [round(v, 12) for v in F[1].tolist()]
+    [0.7, -0.5]
     """
     A = np.asarray(A, dtype=float).ravel()
+    T = np.asarray(T, dtype=float).ravel()
     at = np.convolve(A, [1.0, -1.0]).tolist()
-    m = A.size
+    m = max(A.size, T.size)
+    at = at + [0.0] * (m + 1 - len(at))
     # Plain floats: the recursion is sequential and short rows make numpy slower.
-    f = [1.0] + [0.0] * (m - 1)
+    f = T.tolist() + [0.0] * (m - T.size)
     rows = [f]
     for _ in range(int(n)):
         f0 = f[0]
@@ -233,7 +299,7 @@ def _shared(A: np.ndarray, B: np.ndarray, hc: int, hi_after_delay: int, hp_after
 
 def _designs(A: np.ndarray, B: np.ndarray, d_lo: int, d_hi: int, hc: int, hi_after_delay: int,
              hp_after_delay: int, lam: float, alpha: float, T_s: float, check: bool,
-             analyse: bool) -> tuple[DelayDesign, ...]:
+             analyse: bool, t_filter: np.ndarray | None = None) -> tuple[DelayDesign, ...]:
     """The designs for d = d_lo..d_hi, sharing the work across delays."""
     _check_horizons(hc, hi_after_delay, hp_after_delay, lam, alpha)
     if int(d_lo) != d_lo or d_lo < 0 or int(d_hi) != d_hi or d_hi < d_lo:
@@ -242,6 +308,10 @@ def _designs(A: np.ndarray, B: np.ndarray, d_lo: int, d_hi: int, hc: int, hi_aft
     hi_after_delay, hp_after_delay = int(hi_after_delay), int(hp_after_delay)
     lam, alpha = float(lam), float(alpha)
     sh = _shared(A, B, hc, hi_after_delay, hp_after_delay, lam, d_hi)
+    if t_filter is not None and t_filter.size > 1:
+        return _designs_filtered(A, B, t_filter, sh, d_lo, d_hi, hc, hi_after_delay,
+                                 hp_after_delay, lam, alpha, T_s, check, analyse)
+    # T = 1: the vectorised path over the delays below (the designs of the paper).
     nb = B.size - 1
     gamma = sh.gamma.tolist()
     ds = np.arange(d_lo, d_hi + 1)
@@ -303,10 +373,71 @@ def _designs(A: np.ndarray, B: np.ndarray, d_lo: int, d_hi: int, hc: int, hi_aft
     return tuple(out)
 
 
+def _designs_filtered(A: np.ndarray, B: np.ndarray, Tf: np.ndarray, sh: _Shared, d_lo: int,
+                      d_hi: int, hc: int, hi_after_delay: int, hp_after_delay: int, lam: float,
+                      alpha: float, T_s: float, check: bool,
+                      analyse: bool) -> tuple[DelayDesign, ...]:
+    """The designs for d = d_lo..d_hi with a T-filter (nt >= 1): one delay at a time.
+
+    G and γ are those of T = 1 (``sh``); F_j comes from the recursion
+    started at F_0 = T, Γ_j = q^(j−d)·(E_j B − G_j T) by convolution (its
+    first j − d coefficients cancel exactly in exact arithmetic and are
+    dropped).
+    """
+    nt, nb = Tf.size - 1, B.size - 1
+    eT, FT = diophantine(A, d_hi + hp_after_delay, Tf)
+    n_s = FT.shape[1]                     # max(na, nt) + 1
+    T_s_pad = np.zeros(n_s)
+    T_s_pad[:nt + 1] = Tf
+    t1 = float(sum(Tf.tolist()))          # T(1)
+    gamma = sh.gamma.tolist()
+    ja = sh.ja.tolist()
+    G_t = tuple(tuple(row) for row in sh.G.tolist())
+    gamma_t = tuple(gamma)
+    t_t = tuple(Tf.tolist())
+    out = []
+    for d in range(d_lo, d_hi + 1):
+        n_h = max(d + nb, nt)             # length of Γ_j
+        F_rows, H_rows = [], []
+        S = np.zeros(n_s)
+        Rt = np.zeros(n_h)
+        Tr = 0.0
+        for r, jr in enumerate(ja):
+            j = d + jr
+            full = np.zeros(jr + n_h)
+            EB = np.convolve(eT[:j], B)   # j + nb coefficients
+            GT = np.convolve(sh.g[:jr], Tf)  # jr + nt coefficients
+            full[:EB.size] += EB
+            full[:GT.size] -= GT
+            Gam = full[jr:]
+            pw = alpha ** j
+            S = S + gamma[r] * (FT[j] - pw * T_s_pad)
+            Rt = Rt + gamma[r] * Gam
+            Tr = Tr + gamma[r] * (1.0 - pw)
+            F_rows.append(tuple(FT[j].tolist()))
+            H_rows.append(tuple(Gam.tolist()))
+        if not (np.all(np.isfinite(S)) and np.all(np.isfinite(Rt)) and math.isfinite(Tr)):
+            raise DesignError("the design is not finite (the model series diverged over the delays)")
+        R = np.zeros(n_h + 1)
+        R[:nt + 1] = Tf
+        R[1:] = R[1:] + Rt
+        row = DelayDesign(
+            d=d, hi=d + hi_after_delay, hp=d + hp_after_delay, hc=hc, lam=lam, alpha=alpha,
+            gamma=gamma_t, F=tuple(F_rows), H=tuple(H_rows), G=G_t, R=tuple(R.tolist()),
+            S=tuple(S.tolist()), T=(t1 * Tr,), t_filter=t_t,
+        )
+        if analyse:
+            row = _analysed(A, B, row, T_s, check)
+        out.append(row)
+    return tuple(out)
+
+
 # --- analysis -------------------------------------------------------------------
 
 def _abs_bounds(A: np.ndarray, B: np.ndarray, row: DelayDesign) -> np.ndarray:
     """Sum of the magnitudes that form each coefficient of P: the scale of its rounding error."""
+    if len(row.t_filter) > 1:
+        return _abs_bounds_filtered(A, B, row)
     gam = np.abs(np.asarray(row.gamma))
     R_abs = np.concatenate([[1.0], gam @ np.abs(np.asarray(row.H))])
     pw = np.array([row.alpha ** j for j in range(row.hi, row.hp + 1)])
@@ -316,6 +447,41 @@ def _abs_bounds(A: np.ndarray, B: np.ndarray, row: DelayDesign) -> np.ndarray:
     ad = np.abs(np.convolve(A, [1.0, -1.0]))
     return np.convolve(ad, R_abs) + np.concatenate([np.zeros(row.d + 1),
                                                     np.convolve(np.abs(B), S_abs)])
+
+
+def _abs_bounds_filtered(A: np.ndarray, B: np.ndarray, row: DelayDesign) -> np.ndarray:
+    """:func:`_abs_bounds` with a T-filter: |T| in R and S, and Γ_j formed from E_j B and G_j T.
+
+    Γ_j is a difference of E_j·B and G_j·T whose terms may exceed Γ_j
+    itself, so their magnitudes (not |Γ_j|) bound its rounding.
+    """
+    Tf = np.asarray(row.t_filter, dtype=float)
+    Ta = np.abs(Tf)
+    nt, nb = Tf.size - 1, B.size - 1
+    e1, _ = diophantine(A, row.hp)
+    g = np.abs(np.convolve(e1, B)[:row.hp])
+    eT, _ = diophantine(A, row.hp, Tf)
+    eT = np.abs(eT)
+    Ba = np.abs(B)
+    n_h = len(row.H[0])
+    gam = np.abs(np.asarray(row.gamma))
+    R_abs = np.zeros(n_h + 1)
+    S_abs = np.zeros(len(row.S))
+    for r, j in enumerate(range(row.hi, row.hp + 1)):
+        jr = j - row.d
+        full = np.zeros(jr + n_h)
+        full[:j + nb] += np.convolve(eT[:j], Ba)
+        full[:jr + nt] += np.convolve(g[:jr], Ta)
+        R_abs[1:] += gam[r] * full[jr:]
+        f_abs = np.abs(np.asarray(row.F[r]))
+        f_abs[:nt + 1] += row.alpha ** j * Ta
+        S_abs += gam[r] * f_abs
+    R_abs[:nt + 1] += Ta
+    ad = np.abs(np.convolve(A, [1.0, -1.0]))
+    den = np.convolve(ad, R_abs)
+    num = np.concatenate([np.zeros(row.d + 1), np.convolve(Ba, S_abs)])
+    n = max(den.size, num.size)
+    return np.pad(den, (0, n - den.size)) + np.pad(num, (0, n - num.size))
 
 
 def _trim_noise(P: np.ndarray, bound: np.ndarray) -> int:
@@ -600,8 +766,9 @@ def _analysed(A: np.ndarray, B: np.ndarray, row: DelayDesign, T_s: float,
 
 def design_delay(A: Sequence[float], B: Sequence[float], d: int, hc: int, hi_after_delay: int,
                  hp_after_delay: int, lam: float, alpha: float = 0.0, T_s: float = 1e-3,
-                 check: bool = True, analyse: bool = True) -> DelayDesign:
-    """Design the GPC for one delay ``d`` of the CARIMA model A y(k) = q^(−d) B u(k−1) + e(k)/Δ.
+                 check: bool = True, analyse: bool = True,
+                 t_filter: Sequence[float] = (1.0,)) -> DelayDesign:
+    """Design the GPC for one delay ``d`` of the CARIMA model A y(k) = q^(−d) B u(k−1) + T e(k)/Δ.
 
     Parameters
     ----------
@@ -623,6 +790,10 @@ def design_delay(A: Sequence[float], B: Sequence[float], d: int, hc: int, hi_aft
     analyse : bool
         Compute poles and margins (costly for large d: a degree d + na + nb + 1
         root problem and a frequency-domain margin search).
+    t_filter : sequence of float
+        The T-filter T(q⁻¹) (observer polynomial), monic with its roots inside
+        the unit circle; ``(1.0,)``, the default, is the paper's design.  See
+        the module docstring for the law it gives.
 
     Returns
     -------
@@ -631,8 +802,9 @@ def design_delay(A: Sequence[float], B: Sequence[float], d: int, hc: int, hi_aft
     Raises
     ------
     DesignError
-        On an invalid model or horizon, a singular GᵀG + λI, or (``check``) an
-        unstable closed loop, naming d, λ and the poles outside the unit circle.
+        On an invalid model, horizon or T-filter, a singular GᵀG + λI, or
+        (``check``) an unstable closed loop, naming d, λ and the poles outside
+        the unit circle.
 
     Examples
     --------
@@ -644,7 +816,7 @@ def design_delay(A: Sequence[float], B: Sequence[float], d: int, hc: int, hi_aft
     """
     A_, B_ = _model(A, B)
     return _designs(A_, B_, d, d, hc, hi_after_delay, hp_after_delay, lam, alpha, T_s,
-                    check, analyse)[0]
+                    check, analyse, _t_filter(t_filter))[0]
 
 
 def design_table(A: Sequence[float], B: Sequence[float], gpc_spec: GpcSpec, T_s: float,
@@ -652,14 +824,15 @@ def design_table(A: Sequence[float], B: Sequence[float], gpc_spec: GpcSpec, T_s:
     """Design the GPC for every delay d = d_min..d_max of ``gpc_spec`` (the gain-scheduling table).
 
     F_j, the step response and γ are computed once; each row equals
-    :func:`design_delay` for its delay bit for bit.
+    :func:`design_delay` for its delay bit for bit (also with a T-filter,
+    ``gpc_spec.t_filter``).
 
     Parameters
     ----------
     A, B : sequence of float
         The model, as in :func:`design_delay`.
     gpc_spec : GpcSpec
-        Horizons, λ, reference pole and the delay range.
+        Horizons, λ, reference pole, T-filter and the delay range.
     T_s : float
         Sample time [s].
     check, analyse : bool
@@ -678,7 +851,7 @@ def design_table(A: Sequence[float], B: Sequence[float], gpc_spec: GpcSpec, T_s:
     A_, B_ = _model(A, B)
     g = gpc_spec
     return _designs(A_, B_, g.d_min, g.d_max, g.hc, g.hi_after_delay, g.hp_after_delay, g.lam,
-                    g.reference_alpha, T_s, check, analyse)
+                    g.reference_alpha, T_s, check, analyse, _t_filter(g.t_filter))
 
 
 # --- reference simulation --------------------------------------------------------

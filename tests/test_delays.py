@@ -126,6 +126,18 @@ def test_table_pads_the_shorter_rows_with_zeros():
         assert all(v == 0.0 for v in R[d + 2:])  # a row for d has d + n_B + 1 = d + 2 terms
 
 
+def test_every_method_designs_with_the_configured_t_filter():
+    t = (1.0, -0.8)
+    cfg = dataclasses.replace(CFG, gpc=dataclasses.replace(CFG.gpc, t_filter=t))
+    for name, md in design_methods(cfg, check=False, analyse=False).items():
+        for row in md.rows:
+            g = cfg.gpc
+            ref = design_delay(A, md.B, row.d, g.hc, g.hi_after_delay, g.hp_after_delay, md.lam,
+                               g.reference_alpha, cfg.T, check=False, analyse=False, t_filter=t)
+            assert row.t_filter == t and same_design(row, ref), f"{name}, d = {row.d}"
+            assert not same_design(row, single(cfg, md.B, row.d, md.lam))  # T = 1 differs
+
+
 def test_unknown_method_is_refused():
     with pytest.raises(ValueError, match="unknown method 'smith'"):
         design_method(CFG, "smith")

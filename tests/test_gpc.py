@@ -423,9 +423,10 @@ def test_delay_design_is_frozen_and_plain():
     assert isinstance(row, DelayDesign)
     with pytest.raises(dataclasses.FrozenInstanceError):
         row.d = 2  # type: ignore[misc]
-    for name in ("gamma", "R", "S", "T"):
+    for name in ("gamma", "R", "S", "T", "t_filter"):
         assert all(type(v) is float for v in getattr(row, name))
     assert all(type(p) is complex for p in row.poles)
+    assert row.t_filter == (1.0,)  # no T-filter unless asked for (tests/test_gpc_tfilter.py)
 
 
 @pytest.mark.parametrize("kwargs,match", [
