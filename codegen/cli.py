@@ -32,6 +32,7 @@ def cmd_design(args) -> int:
 
     cfg = _load(args)
     design = build_design(cfg)
+    _warn_slow_design(cfg)
     write_text_atomic(args.out, design_to_json(design))
     worst = max(design.delays, key=lambda r: r.spectral_radius)
     print(f"wrote {args.out}: {len(design.delays)} delays d = {design.d_min}..{design.d_max}, "
@@ -69,9 +70,75 @@ def cmd_identify(args) -> int:
     return EXIT_OK
 
 
+def _warn_slow_design(cfg, label: str = "") -> None:
+    from .requirements import design_rise_warning
+
+    msg = design_rise_warning(cfg)
+    if msg:
+        _warn(f"{label}{msg}")
+
+
+class _Progress:
+    """A tqdm bar on a terminal only (disable=None), never in logs or pipes; created on the first report."""
+
+    def __init__(self, desc: str):
+        self.desc, self.bar = desc, None
+
+    def __call__(self, done: int, total: int) -> None:
+        if self.bar is None:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, desc=self.desc, unit="batch", file=sys.stderr, disable=None, leave=False)
+        self.bar.update(done - self.bar.n)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def cmd_tune(args) -> int:
+    # Like compare: --config brings [requirements], [compare], [compare.spread]
+    # and [tune]; the identified config the model the candidates are built from.
+    from .files import write_text_atomic
+    from .requirements import summary_line, verdict_markdown
+    from .tune import tune, tuned_config_text
+    from .validation import check_validation
+
+    cfg = _load(args)
+    ident = args.identified or args.config.with_name(f"{args.config.stem}_identified.toml")
+    design = load_config(ident)
+    check_validation(cfg, design)
+    out = args.out or ident
+    bars: dict[str, _Progress] = {}
+
+    def progress(stage: str, done: int, total: int) -> None:
+        bar = bars.setdefault(stage, _Progress(f"tune: {stage}"))
+        bar.__call__(done, total)
+
+    try:
+        res = tune(cfg, design, progress=progress)
+    finally:
+        for bar in bars.values():
+            bar.close()
+    b = res.best
+    print(f"tuned: buffered method, {b.candidate.text()}")
+    print(f"{len(res.screened)} candidates screened, {len(res.finals)} judged on the full validation and spread")
+    sys.stdout.write(verdict_markdown(res.report))
+    print(summary_line(res.report))
+    write_text_atomic(out, tuned_config_text(res, cfg, design))
+    print(f"wrote {out}")
+    return EXIT_OK
+
+
 def cmd_compare(args) -> int:
+    # The [requirements], [compare] and [compare.spread] of --config apply
+    # (see codegen.requirements); the identified config brings the controllers.
+    import dataclasses
+
     from .compare import check_options, compare, comparison_files, summary_text
     from .files import write_files_atomic
+    from .requirements import evaluate, failure_message, requirements_files, summary_line, verdict_markdown
+    from .validation import check_validation
 
     cfg = _load(args)
     runs, scenario = check_options(cfg, args.runs, args.scenario)
@@ -82,27 +149,44 @@ def cmd_compare(args) -> int:
     else:
         skipped = f"{ident} not found; run codegen identify"
         _warn(f"physical simulator skipped: {skipped}")
-    bar = None
+    # The validation runs on the physical plant when there is one; without
+    # it only for --require, on the ARX model (its files are written then).
+    validating = identified is not None or args.require
+    if validating:
+        check_validation(cfg, identified)
+    judged = identified if identified is not None else cfg
+    _warn_slow_design(dataclasses.replace(judged, requirements=cfg.requirements), f"{Path(judged.source).name}: ")
 
-    def progress(done: int, total: int) -> None:
-        nonlocal bar
-        if bar is None:
-            from tqdm import tqdm
-
-            # disable=None: a bar on a terminal only, never in logs or pipes.
-            bar = tqdm(total=total, desc="compare", unit="batch", file=sys.stderr, disable=None, leave=False)
-        bar.update(done - bar.n)
-
+    bar = _Progress("compare")
     try:
-        comp = compare(cfg, identified, runs=runs, scenario=scenario, progress=progress,
+        comp = compare(cfg, identified, runs=runs, scenario=scenario, progress=bar,
                        identified_name=ident.name if identified is not None else None, skipped=skipped)
     finally:
-        if bar is not None:
-            bar.close()
+        bar.close()
     files = comparison_files(comp, args.out)
+    report = None
+    if validating:
+        bar = _Progress("validate")
+        try:
+            report = evaluate(cfg, identified, runs=runs, progress=bar)
+        finally:
+            bar.close()
+        files.update(requirements_files(report, args.out))
     write_files_atomic(files)
     print(summary_text(comp))
+    if report is not None:
+        print()
+        sys.stdout.write(verdict_markdown(report))
+        print(summary_line(report))
     print(f"wrote {len(files)} files to {args.out}")
+    if args.require:
+        msg = failure_message(report)
+        if msg:
+            print(f"codegen: requirement not met: {msg}", file=sys.stderr)
+            return EXIT_FAIL
+        for c in report.checks[report.configured]:
+            if c.status in ("not run", "not checked"):
+                _warn(f"{c.name} was not checked ({c.status})")
     return EXIT_OK
 
 
@@ -131,6 +215,7 @@ def cmd_build(args) -> int:
     from .build import build, check
 
     cfg = _load(args)
+    _warn_slow_design(cfg)
     if args.check:
         diff = check(cfg, args.out, all_variants=args.all)
         if diff:
@@ -197,6 +282,16 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", default=None, help="step, ramp or sequence; default: compare.scenario")
     p.add_argument("--identified", type=Path, default=None,
                    help="identified design for the physical simulator (default: <config>_identified.toml)")
+    p.add_argument("--require", action="store_true",
+                   help="exit 1 when the configured controller misses a requirement of --config's "
+                        "[requirements] (judged on the physical simulator, else on the ARX model)")
+
+    p = add("tune", cmd_tune, "search the buffered GPC's horizons, lambda, T-filter and buffer delay on the "
+                               "physical simulator against the requirements; write the tuned config")
+    p.add_argument("--identified", type=Path, default=None,
+                   help="identified design the candidates start from (default: <config>_identified.toml)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="tuned config to write (default: the identified config itself)")
 
     add("can-bound", cmd_can_bound, "print the CAN delay bounds (eq. 12 and RTA) and the d_M they imply")
 

@@ -463,7 +463,12 @@ class BatchResult:
 
 
 def _run_links(plant, controller, links: _Links, r: np.ndarray, u0: float, y0: float) -> BatchResult:
+    # r is (n,), one setpoint for every run, or (n, runs), one per run: the
+    # batch twins only combine r elementwise, so each run's operations are
+    # those of a scalar run with its own setpoint (codegen.validation batches
+    # the scenarios of one length that way).
     n, runs = links.sc_held.shape
+    per_run = np.ndim(r) == 2
     p = _batch_plant(plant, runs)
     c = _batch_controller(controller, runs)
     p.reset()
@@ -478,15 +483,15 @@ def _run_links(plant, controller, links: _Links, r: np.ndarray, u0: float, y0: f
         y[k] = p.output()
         h = links.sc_held[k]
         measured = np.where(h >= 0, y[np.maximum(h, 0), ar], y0f)
-        u[k] = c.step(measured, links.tau[k], links.sc_fresh[k], float(r[k]))
+        u[k] = c.step(measured, links.tau[k], links.sc_fresh[k], r[k] if per_run else float(r[k]))
         active = c.active_delay()
         if active is not None:
             d_hat[k] = active
         hc = links.ca_held[k]
         ua[k] = np.where(hc >= 0, u[np.maximum(hc, 0), ar], u0f)
         p.advance(ua[k])
-    return BatchResult(r=r, y=y.T.copy(), u=u.T.copy(), u_applied=ua.T.copy(), tau=links.tau.T.copy(),
-                       fresh=links.sc_fresh.T.copy(), d_hat=d_hat.T.copy())
+    return BatchResult(r=r.T.copy() if per_run else r, y=y.T.copy(), u=u.T.copy(), u_applied=ua.T.copy(),
+                       tau=links.tau.T.copy(), fresh=links.sc_fresh.T.copy(), d_hat=d_hat.T.copy())
 
 
 def _first_run(res: BatchResult) -> BatchResult:

@@ -13,6 +13,7 @@ __all__ = [
     "fig7_outputs",
     "fig8_controls",
     "comparison_figures",
+    "validation_figures",
 ]
 
 _STYLE = {
@@ -22,6 +23,7 @@ _STYLE = {
     "gpc_average": dict(color="tab:blue", ls="-"),
     "gpc_identification": dict(color="tab:orange", ls="--"),
     "gpc_scheduled": dict(color="tab:red", ls="-."),
+    "gpc_tuned": dict(color="tab:brown", ls="-"),
 }
 _BASELINES = ("pi_no_delay", "pi", "smith")
 _GPCS = ("gpc_average", "gpc_identification", "gpc_scheduled")
@@ -126,4 +128,44 @@ def comparison_figures(comp) -> dict[str, bytes]:
         out[f"fig7b_{case.key}.png"] = fig7_outputs(case, _GPCS, f"(b) predictive controllers — {seed}")
         out[f"fig8a_{case.key}.png"] = fig8_controls(case, _BASELINES, f"(a) PI and Smith control — {seed}")
         out[f"fig8b_{case.key}.png"] = fig8_controls(case, _GPCS, f"(b) predictive control — {seed}")
+    return out
+
+
+def _validation_axes(val, ylabel: str, title: str):
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.set_xlabel("t [ms]")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    return fig, ax
+
+
+def validation_figures(val) -> dict[str, bytes]:
+    """fig7_physical.png / fig8_physical.png: y(t) and u(t) of every controller, first seed, first validation step.
+
+    The scenario is :attr:`codegen.validation.Validation.example_scenario`
+    (the step up of the smallest ``compare.steps`` size) on the nominal
+    plant, as Figs 7 and 8 of the paper show the step of each controller.
+    """
+    names = [n for n in val.controllers if n in val.example]
+    first = val.example[names[0]]
+    n = first.y.shape[1]
+    t = np.arange(n) * val.T * 1e3
+    r = np.asarray(first.r)
+    r = r[0] if r.ndim == 2 else r
+    where = f"{val.plant_kind} plant, {val.example_scenario}, seed {val.seeds[0]}"
+    fig, ax = _validation_axes(val, "clutch piston displacement [mm]", f"Outputs — {where}")
+    ax.step(t, r * 1e3, where="post", color="k", lw=1, label="reference")
+    for name in names:
+        ax.plot(t, val.example[name].y[0] * 1e3, lw=1.2, label=name, **_STYLE.get(name, {}))
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    out = {f"fig7_{val.plant_kind}.png": png_bytes(fig)}
+    lo, hi = val.u_limits
+    fig, ax = _validation_axes(val, "u [V]", f"Control — {where}; limits [{lo:.4g}, {hi:.4g}] V")
+    for name in names:
+        ax.step(t, val.example[name].u[0], where="post", lw=1.1, label=name, **_STYLE.get(name, {}))
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    out[f"fig8_{val.plant_kind}.png"] = png_bytes(fig)
     return out

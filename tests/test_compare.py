@@ -211,7 +211,11 @@ def test_moving_average_rounded_is_the_row_the_gpc_uses(both_rules):
 # --- the comparison end to end ---------------------------------------------------------
 
 def small(cfg, duration=0.06):
-    return dataclasses.replace(cfg, compare=dataclasses.replace(cfg.compare, duration=duration))
+    """Short runs; with a physical case also a tiny validation (one step size, 50 ms, one spread parameter)."""
+    return dataclasses.replace(
+        cfg, compare=dataclasses.replace(cfg.compare, duration=duration, steps=(0.01,), scenario_duration=0.05),
+        spread=dataclasses.replace(cfg.spread, parameters=("K",), runs=1),
+        requirements=dataclasses.replace(cfg.requirements, error_time=0.02))
 
 
 def test_compare_rows_and_determinism():
@@ -275,6 +279,11 @@ def test_compare_command_uses_the_identified_config_beside_the_config(tmp_path, 
     assert all(math.isfinite(float(r["iae_m_s_mean"])) for r in rows)
     assert (out / "fig7b_physical_paper.png").exists()
     assert "x_identified.toml" in (out / "metrics.md").read_text()
+    # The physical case also runs the validation set and judges the requirements of x.toml.
+    for name in ("requirements.md", "validation.csv", "fig7_physical.png", "fig8_physical.png"):
+        assert (out / name).exists(), name
+    md = (out / "requirements.md").read_text()
+    assert "Requirements of `x.toml`; controllers of `x_identified.toml`" in md and "K-20%" in md
 
 
 @pytest.mark.parametrize("args, msg", [
