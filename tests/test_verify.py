@@ -79,7 +79,7 @@ def test_every_variant_and_both_types_of_an_all_build(tmp_path):
         d = _write(render_all(c, True, analyse=False), tmp_path / nt)
         found = {(v.prefix, v.method, v.numeric_type) for v in detect_variants(d, cfg)}
         assert found == {("clutch_gpc_gs", "gain_scheduled", nt), ("clutch_gpc_avg", "average", nt),
-                         ("clutch_gpc_id", "identification", nt)}
+                         ("clutch_gpc_id", "identification", nt), ("clutch_gpc_buf", "buffered", nt)}
         rep = _quick(cfg, d, only=("step_up", "faults", "delays_max"))
         assert rep.ok, summary_table(rep)
         for vr in rep.variants:

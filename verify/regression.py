@@ -56,6 +56,48 @@ P = AΔR + q^(−1−d) B S (d = d_sc + d_ca, R and S of the row),
 below 1e-18 of its peak). Other scenarios report the deviation without a
 bound: delay switching, losses and saturation make the loop time-varying
 and no such bound follows from the arithmetic alone.
+
+**With a T-filter** (``t_filter`` ≠ 1; T = 1 takes exactly the paths above).
+The reference is the filtered predictive law: y_f, r_f, Δu_f from
+T y_f = y, T r_f = r, T Δu_f = Δu (applied), from rest y_f = r_f = y0/T(1),
+Δu_f = 0, and, with F_j, Γ_j of :class:`codegen.gpc.DelayDesign`,
+
+    v(k)  = Σ_j γ_j ( a^j y(k) + (1 − a^j)·T(1)·r_f(k) − F_j·[y_f(k), …] − Γ_j·[Δu_f(k−1), …] )
+    Δu(k) = v(k) + Σ_(i=1..nt) t_i (v(k−i) − Δu(k−i))            (every v of the current row)
+
+Multiplied by T this is R Δu = T_ref r − S y with R = T + q⁻¹Σγ_jΓ_j,
+S = Σγ_j(F_j − a^j T), T_ref = T(1)Σγ_j(1 − a^j), for any history: the
+correction term is zero until an increment is clamped or the row changes,
+and Δu = v alone is another anti-windup (it differs from the C after
+either). Its error in that form, from the residuals δ of the three
+recursions (|δ| <= γ_(nt+1)(|x| + Σ|t_i x_f(k−i)|)) and of the sums, is
+
+    ε_D(k) <= c̄_T|δ_r(k)| + Σ_m c̄F_m|δ_y(k−m)| + Σ_m c̄Γ_m|δ_Δu(k−1−m)|
+              + γ_(m_D)(u) Σ_i |t_i| D̄(k−i)
+              + γ_(nt+3)(u)(|v(k)| + Σ_i |t_i|(|v(k−i)| + |Δu(k−i)|)) + the addition and storage terms above
+
+(m_D = 5 + n_F + n_Γ + n_j; c̄ as below; before k = 0 the residual of
+fl(y0/T(1)) is <= |y0/T(1)|·γ_nt·Σ|t_i| + u|y0|). The error of y_f itself
+accumulates, bounded by ‖1/T‖₁·max|δ_y| for a stable T, but it cancels in
+Σ_i t_i v(k−i): only the per-step residuals enter. The ℓ1 bound applies
+unchanged: it uses only R Δu = T_ref r − S y + ε and the plant, and
+P = AΔR + q^(−1−d)BS with the longer R and S is T·P_c, so ‖A/P‖₁ etc.
+include 1/T. The coefficient terms use c̄S_i = Σ_j|γ_j|(|F_ji| + |a^j||t_i|),
+c̄R_i = |t_i| + Σ_j|γ_j||Γ_j,i−1|, c̄_T = |T(1)|Σ_j|γ_j||1 − a^j|.
+
+*Per step* the C is compared with the design's float64 RST law (R, S,
+T_ref of the row) on the C's own history, evaluated in its own order, with
+the bound above less the matrix-form terms: the C's dot product, the
+coefficients rounded to its type, the reference's float64 sum γ_(n_C)(u)Σ|c x|,
+the two additions and the limits. The filtered histories are not rebuilt
+from the C's recorded signals: they are not in the C's state (they depend
+on the whole past, so a check of any recorded state is impossible); v alone
+on them is not the C's law (the C's own past rounding enters through 1/T,
+‖1/T‖₁ = 100 for (1 − 0.9q⁻¹)², and every clamp would be reported); and a
+huge injected input stays in y_f for hundreds of samples, not n_S. The
+independent composition of R, S and T_ref from γ_j, F_j, Γ_j and T is
+checked by the closed-loop comparison of the float64 C with the filtered
+law (bounded where the loop is LTI).
 """
 
 from __future__ import annotations
@@ -94,7 +136,9 @@ class DesignGpc:
     row from the same delay window as the C (integer logic shared with the
     twin), rejects non-finite inputs, saturates and stores the applied
     increment. ``step`` returns (u, saturated, row) and records the history
-    used, for the closed-loop bound.
+    used, for the closed-loop bound. With a T-filter it runs the filtered
+    law of the module docstring and records its own error bound ε_D(k)
+    (``finish()[0]["eps"]``).
     """
 
     def __init__(self, rows: Sequence[DelayDesign], *, u_min: float, u_max: float, scheduled: bool,
@@ -117,7 +161,47 @@ class DesignGpc:
             self.terms.append(t)
         self.window = DelayWindow(window, rows[0].d if scheduled else d_min, rows[-1].d if scheduled else d_max,
                                   tau_source)
+        tf = tuple(float(v) for v in rows[0].t_filter)
+        if any(tuple(float(v) for v in r.t_filter) != tf for r in rows):
+            raise ValueError("every row of a table must have the same t_filter")
+        self.tf = tf if len(tf) > 1 else None
+        if self.tf is not None:
+            self._init_filtered(rows)
         self.reset()
+
+    def _init_filtered(self, rows: Sequence[DelayDesign]) -> None:
+        """Per-row magnitudes for the error bound of the filtered law (see :meth:`_step_filtered`)."""
+        tf = self.tf
+        self.nt = len(tf) - 1
+        self.t_tail = tf[1:]                       # t_1 … t_nt
+        self.t_abs = [abs(v) for v in self.t_tail]
+        self.t1 = float(sum(tf))                   # T(1), computed as codegen.gpc does
+        self.n_f = self.n_y                        # F_j: max(na, nt) + 1 coefficients
+        self.n_g = self.n_h                        # Γ_j: at most max(d_M + nb, nt)
+        # c̄ per row: Σ_j |γ_j||F_j,m|, Σ_j |γ_j||Γ_j,m|, Σ_j |γ_j||α^j|, |T(1)|·Σ_j |γ_j||1 − α^j|,
+        # and |R_i| <= |t_i| + Σ_j |γ_j||Γ_j,i−1| (i >= 1).
+        self.c_f, self.c_g, self.c_pw, self.c_q, self.c_r = [], [], [], [], []
+        for terms in self.terms:
+            cf, cg = [0.0] * self.n_f, [0.0] * self.n_g
+            cpw = cq = 0.0
+            for g, pw, qw, F, H in terms:
+                ag = abs(g)
+                for m, f in enumerate(F):
+                    cf[m] += ag * abs(f)
+                for m, h in enumerate(H):
+                    cg[m] += ag * abs(h)
+                cpw += ag * abs(pw)
+                cq += ag * abs(qw)
+            n_r = max(self.nt, self.n_g)
+            cr = [(self.t_abs[i] if i < self.nt else 0.0) + (cg[i] if i < self.n_g else 0.0) for i in range(n_r)]
+            self.c_f.append(cf)
+            self.c_g.append(cg)
+            self.c_pw.append(cpw)
+            self.c_q.append(abs(self.t1) * cq)
+            self.c_r.append(cr)
+        self.g_rec = gamma_n(self.nt + 1, _U64)                              # one filter recursion
+        self.g_law = gamma_n(5 + self.n_f + self.n_g + len(self.terms[0]), _U64)  # Σ_j γ_j (w − f_j)
+        self.g_corr = gamma_n(self.nt + 3, _U64)                             # v + Σ t_i (v_i − Δu_i)
 
     def reset(self, u0: float = 0.0, y0: float = 0.0) -> None:
         self.u_prev = float(u0)
@@ -133,6 +217,22 @@ class DesignGpc:
         self._rec_u: list = []
         self._rec_r: list = []
         self._u0, self._y0 = float(u0), float(y0)
+        if self.tf is not None:
+            self._reset_filtered(float(y0))
+
+    def _reset_filtered(self, y0: float) -> None:
+        """At rest at the operating point: y_f = r_f = y0/T(1), Δu_f = 0, no filtered-law value yet."""
+        nt = self.nt
+        c = y0 / self.t1
+        self.yfh = [c] * (self.n_f + nt)           # y_f(k), y_f(k−1), … (after the shift)
+        self.rfh = [c] * (nt + 1)                  # r_f(k), …
+        self.dufh = [0.0] * (self.n_g + nt)        # Δu_f(k−1), Δu_f(k−2), … (before the step's update)
+        self.vh = [(-1, 0.0, 0.0)] * nt            # (row, v, D̄) of k−1 … k−nt; row −1: recompute
+        # Residual of T·y_f = y before k = 0: |fl(y0/T(1))·T(1)_exact − y0| <= |c| γ_nt Σ|t_i| + u |y0|.
+        pre = abs(c) * gamma_n(nt, _U64) * (1.0 + sum(self.t_abs)) + _U64 * abs(y0)
+        self.dyh = [pre] * self.n_f                # bound of the residual of y_f(k), y_f(k−1), …
+        self.ddh = [0.0] * self.n_g                # of Δu_f(k−1), …
+        self._rec_eps: list = []
 
     # the loop interface of verify.sil.run_loop
     def start(self) -> None:
@@ -151,6 +251,8 @@ class DesignGpc:
             self.window.observe(tau, new)
         if self.scheduled:
             self.row = self.window.estimate()[0] - self.d0
+        if self.tf is not None:
+            return self._step_filtered(y, r)
         yh = self.yh
         yh.pop()
         yh.insert(0, y)
@@ -184,7 +286,113 @@ class DesignGpc:
         rec = {"yh": np.asarray(self._rec_y).reshape(-1, self.n_y),
                "duh_before": np.asarray(self._rec_du).reshape(-1, self.n_h),
                "u_before": np.asarray(self._rec_u), "r": np.asarray(self._rec_r)}
+        if self.tf is not None:
+            rec["eps"] = np.asarray(self._rec_eps, dtype=np.float64)
         return rec, None
+
+    # --- with a T-filter ---------------------------------------------------------------
+
+    def _law(self, row: int, i: int) -> tuple[float, float]:
+        """The filtered predictive law of ``row`` at sample k − i, and D̄ (the magnitudes it sums).
+
+        v = Σ_j γ_j (α^j y + (1 − α^j)·T(1)·r_f − F_j·[y_f(k−i), …] − Γ_j·[Δu_f(k−i−1), …]).
+        """
+        y, trf = self.yh[i], self.t1 * self.rfh[i]
+        yf, duf = self.yfh[i:i + self.n_f], self.dufh[i:i + self.n_g]
+        v = 0.0
+        for g, pw, qw, F, H in self.terms[row]:
+            inner = pw * y + qw * trf
+            for f, x in zip(F, yf):
+                inner -= f * x
+            for h, x in zip(H, duf):
+                inner -= h * x
+            v += g * inner
+        mag = self.c_pw[row] * abs(y) + self.c_q[row] * abs(self.rfh[i])
+        for c, x in zip(self.c_f[row], yf):
+            mag += c * abs(x)
+        for c, x in zip(self.c_g[row], duf):
+            mag += c * abs(x)
+        return v, mag
+
+    def _step_filtered(self, y: float, r: float):
+        """One sample of the filtered law (module docstring, "With a T-filter"), and its error bound ε_D(k)."""
+        t, row = self.t_tail, self.row
+        yh = self.yh
+        yh.pop()
+        yh.insert(0, y)
+        duh = self.duh
+        self._rec_u.append(self.u_prev)
+        self._rec_du.append(tuple(duh))
+        # T y_f = y and T r_f = r, one step of each recursion; δ bounds its residual.
+        yfh, rfh = self.yfh, self.rfh
+        yf, my = y, abs(y)
+        for ti, x in zip(t, yfh):
+            p = ti * x
+            yf -= p
+            my += abs(p)
+        rf, mr = r, abs(r)
+        for ti, x in zip(t, rfh):
+            p = ti * x
+            rf -= p
+            mr += abs(p)
+        yfh.pop()
+        yfh.insert(0, yf)
+        rfh.pop()
+        rfh.insert(0, rf)
+        dyh = self.dyh
+        dyh.pop()
+        dyh.insert(0, self.g_rec * my)
+        # v(k), and the RST law's anti-windup in filtered form:
+        # Δu(k) = v(k) + Σ_i t_i (v(k−i) − Δu_applied(k−i)), every v of the current row.
+        v0, m0 = self._law(row, 0)
+        corr, mc, ml = 0.0, 0.0, 0.0
+        for i, ti in enumerate(t, start=1):
+            rw, vi, mi = self.vh[i - 1]
+            if rw != row:
+                vi, mi = self._law(row, i)
+            corr += ti * (vi - duh[i - 1])
+            a = abs(ti)
+            mc += a * (abs(vi) + abs(duh[i - 1]))
+            ml += a * mi
+        du = v0 + corr
+        u = self.u_prev + du
+        sat = False
+        if u > self.u_max:
+            u, sat = self.u_max, True
+        elif not u >= self.u_min:
+            u, sat = self.u_min, True
+        # ε_D(k): the error this step adds to R·Δu = T_ref·r − S·y (module docstring).
+        eps = self.c_q[row] * self.g_rec * mr
+        for c, e in zip(self.c_f[row], dyh):
+            eps += c * e
+        for c, e in zip(self.c_g[row], self.ddh):
+            eps += c * e
+        eps += self.g_law * (m0 + ml) + self.g_corr * (abs(v0) + mc)
+        eps += _U64 * (abs(self.u_prev) + abs(du))
+        for c, x in zip(self.c_r[row], duh):       # the stored increments Δu(k−1), … are rounded
+            eps += _U64 * c * abs(x)
+        s_app = u - self.u_prev
+        duh.pop()
+        duh.insert(0, s_app)
+        # T Δu_f = Δu (applied).
+        dufh = self.dufh
+        duf, md = s_app, abs(s_app)
+        for ti, x in zip(t, dufh):
+            p = ti * x
+            duf -= p
+            md += abs(p)
+        dufh.pop()
+        dufh.insert(0, duf)
+        self.ddh.pop()
+        self.ddh.insert(0, self.g_rec * md)
+        self.vh.pop()
+        self.vh.insert(0, (row, v0, m0))
+        self._rec_eps.append(eps)
+        self._rec_y.append(tuple(yh))
+        self._rec_r.append(r)
+        self.u_prev = u
+        self.r_prev = r
+        return u, sat, self.row
 
 
 def design_controller(cfg: Config, method: str, md: MethodDesign | None = None) -> DesignGpc:
@@ -217,6 +425,7 @@ class RowTables:
     nj: int
     n_y: int
     n_du: int
+    filtered: bool = False  # the rows have a T-filter: F, H hold F_j, Γ_j of the filtered signals
 
     @classmethod
     def of(cls, md: MethodDesign) -> "RowTables":
@@ -234,13 +443,25 @@ class RowTables:
                 F[i, j, :len(r.F[j])] = r.F[j]
                 H[i, j, :len(r.H[j])] = r.H[j]
         aG = np.abs(G)
+        T64 = np.asarray(table.T, dtype=np.float64)
+        S64 = np.asarray(table.S, dtype=np.float64)
+        R64 = np.asarray(table.R, dtype=np.float64)[:, 1:]
+        tf = rows[0].t_filter
+        if len(tf) > 1:
+            # R = T + q⁻¹ Σ γ_j Γ_j, S = Σ γ_j (F_j − a^j T), T_ref = T(1) Σ γ_j (1 − a^j):
+            # c̄ is the sum of the magnitudes each coefficient is formed from.
+            ta = np.abs(np.asarray(tf, dtype=np.float64))
+            t_s, t_r = np.zeros(n_y), np.zeros(n_du)
+            t_s[:ta.size] = ta
+            t_r[:ta.size - 1] = ta[1:]
+            cS = np.einsum("rj,rji->ri", aG, np.abs(F)) + np.sum(aG * np.abs(PW), axis=1)[:, None] * t_s
+            cR = np.einsum("rj,rji->ri", aG, np.abs(H)) + t_r
+            cT = abs(float(sum(tf))) * np.sum(aG * np.abs(QW), axis=1)
+            return cls(G, PW, QW, F, H, T64, S64, R64, cT, cS, cR, nj, n_y, n_du, True)
         cS = np.einsum("rj,rji->ri", aG, np.abs(F))
         cS[:, 0] += np.sum(aG * np.abs(PW), axis=1)
         cR = np.einsum("rj,rji->ri", aG, np.abs(H))
         cT = np.sum(aG * np.abs(QW), axis=1)
-        T64 = np.asarray(table.T, dtype=np.float64)
-        S64 = np.asarray(table.S, dtype=np.float64)
-        R64 = np.asarray(table.R, dtype=np.float64)[:, 1:]
         return cls(G, PW, QW, F, H, T64, S64, R64, cT, cS, cR, nj, n_y, n_du)
 
     def rounded(self, numeric_type: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -249,8 +470,33 @@ class RowTables:
         return tuple(a.astype(t).astype(np.float64) for a in (self.T64, self.S64, self.R64))
 
 
+def _rst_form(tab: RowTables, row: np.ndarray, yh: np.ndarray, du: np.ndarray, r: np.ndarray):
+    """Δu of the design's float64 RST law per sample, and Σ|c^64 x|.
+
+    Its own fixed order, not the C's: T·r − (Σ S_i y_i) − (Σ R_i Δu_i), so
+    that a float64 C is not compared with the same arithmetic twice.
+    """
+    T, S, R = tab.T64[row], tab.S64[row], tab.R64[row]
+    s_y = S[:, 0] * yh[:, 0]
+    m_y = np.abs(s_y)
+    for i in range(1, tab.n_y):
+        p = S[:, i] * yh[:, i]
+        s_y = s_y + p
+        m_y = m_y + np.abs(p)
+    s_d = np.zeros(row.size)
+    m_d = np.zeros(row.size)
+    for i in range(tab.n_du):
+        p = R[:, i] * du[:, i]
+        s_d = s_d + p
+        m_d = m_d + np.abs(p)
+    t_r = T * r
+    return (t_r - s_y) - s_d, np.abs(t_r) + m_y + m_d
+
+
 def _matrix_form(tab: RowTables, row: np.ndarray, yh: np.ndarray, du: np.ndarray, r: np.ndarray):
     """Δu of the matrix form per sample (fixed elementwise order), and D̄ (the sum of the term magnitudes)."""
+    if tab.filtered:
+        raise ValueError("the matrix form on the raw history is not the law of a design with a T-filter")
     out = np.zeros(row.size)
     mag = np.zeros(row.size)
     y0 = yh[:, 0]
@@ -342,13 +588,16 @@ def per_step(tab: RowTables, numeric_type: str, states: np.ndarray, init_state: 
         return PerStep(0, 0.0, 0.0, 0.0, 0.0, 0, 0, None)
     yh, duh_before, u_before, r, row, u_c = _c_history(states, init_state)
     with np.errstate(over="ignore", invalid="ignore"):
-        du_d, mag_d = _matrix_form(tab, row, yh, duh_before, r)
-        u_d = _clamp(u_before + du_d, u_min, u_max)
-        A, coef, e_eval, e_add, ur, *_ = _c_side_terms(tab, numeric_type, row, yh, duh_before, u_before, r)
-        m_d = 4 + tab.n_y + tab.n_du + tab.nj
-        g_d = gamma_n(m_d, _U64)
-        bound = (e_eval + coef + g_d * mag_d + e_add + _U64 * (np.abs(u_before) + mag_d * (1.0 + g_d))
-                 + ur * max(abs(u_min), abs(u_max)))
+        if tab.filtered:
+            bound, u_d = _per_step_rst(tab, numeric_type, row, yh, duh_before, u_before, r, u_min, u_max)
+        else:
+            du_d, mag_d = _matrix_form(tab, row, yh, duh_before, r)
+            u_d = _clamp(u_before + du_d, u_min, u_max)
+            A, coef, e_eval, e_add, ur, *_ = _c_side_terms(tab, numeric_type, row, yh, duh_before, u_before, r)
+            m_d = 4 + tab.n_y + tab.n_du + tab.nj
+            g_d = gamma_n(m_d, _U64)
+            bound = (e_eval + coef + g_d * mag_d + e_add + _U64 * (np.abs(u_before) + mag_d * (1.0 + g_d))
+                     + ur * max(abs(u_min), abs(u_max)))
         dev = np.abs(u_c - u_d)
     # A bound of the actuator's whole range or more (the history holds the
     # injected 1e30 or 3e38, or it overflowed) says nothing: counted, not compared.
@@ -365,6 +614,26 @@ def per_step(tab: RowTables, numeric_type: str, states: np.ndarray, init_state: 
                    first_violation=int(np.argmax(viol)) if viol.any() else None)
 
 
+def _per_step_rst(tab: RowTables, numeric_type: str, row, yh, duh_before, u_before, r, u_min: float,
+                  u_max: float):
+    """With a T-filter: (bound, u_D) of the C against the design's float64 RST law on the C's own history."""
+    uc = UNIT_ROUNDOFF[numeric_type]
+    ur = uc if numeric_type == "float32" else 0.0
+    Tc, Sc, Rc = tab.rounded(numeric_type)
+    du_d, mag_d = _rst_form(tab, row, yh, duh_before, r)
+    u_d = _clamp(u_before + du_d, u_min, u_max)
+    n_c = 1 + tab.n_y + tab.n_du
+    A = np.abs(Tc[row] * r) + np.sum(np.abs(Sc[row] * yh), axis=1) + np.sum(np.abs(Rc[row] * duh_before), axis=1)
+    g_c, g_d = gamma_n(n_c, uc), gamma_n(n_c, _U64)
+    bound = (g_c * A                                                     # the C's dot product
+             + ur * mag_d                                                # c^64 rounded to float32
+             + g_d * mag_d                                               # the reference's float64 sum
+             + uc * (np.abs(u_before) + A * (1.0 + g_c))                 # u(k−1) + Δu in the C
+             + _U64 * (np.abs(u_before) + mag_d * (1.0 + g_d))           # and in the reference
+             + ur * max(abs(u_min), abs(u_max)))                         # the limits in the C's type
+    return bound, u_d
+
+
 # --- closed loop ----------------------------------------------------------------------------
 
 def _loop_eps_c(tab: RowTables, numeric_type: str, states, init_state, y_true_meas=None, r_true=None):
@@ -379,6 +648,9 @@ def _loop_eps_c(tab: RowTables, numeric_type: str, states, init_state, y_true_me
 
 
 def _loop_eps_design(tab: RowTables, rec: dict, row: np.ndarray):
+    if tab.filtered:
+        # The filtered law's ε_D(k) is formed from its filter residuals and sums as it runs (DesignGpc).
+        return np.asarray(rec["eps"], dtype=np.float64)
     yh, duh, ub, r = rec["yh"], rec["duh_before"], rec["u_before"], rec["r"]
     with np.errstate(over="ignore", invalid="ignore"):
         du_d, mag = _matrix_form(tab, row, yh, duh, r)
