@@ -30,6 +30,7 @@ __all__ = [
     "SimulateSpec",
     "SpreadSpec",
     "RequirementsSpec",
+    "TuneSpec",
     "METHODS",
     "Config",
     "load_config",
@@ -264,12 +265,20 @@ class PiSpec:
 
 @dataclass(frozen=True)
 class CompareSpec:
-    """The closed-loop comparison of ``codegen compare``."""
+    """The closed-loop comparison of ``codegen compare``.
+
+    ``steps`` (m, each > 0) and ``scenario_duration`` (s) set the validation
+    scenarios the requirements are judged on: a step up and a step down of
+    each size from the operating point, a ramp and a sequence, every
+    setpoint held ``scenario_duration`` (see :mod:`codegen.validation`).
+    """
 
     scenario: str = "step"
     step: float = 0.01
     duration: float = 0.3
     runs: int = 20
+    steps: tuple[float, ...] = (0.01, 0.05, 0.1, 0.2)
+    scenario_duration: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -308,6 +317,32 @@ class RequirementsSpec:
     robust_overshoot_max_pct: float = 10.0
     robust_settling_max: float = 0.150
     speedup_min: float = 2.5
+
+
+@dataclass(frozen=True)
+class TuneSpec:
+    """The search space of ``codegen tune`` (the buffered method with a T-filter).
+
+    Every list is a grid axis. ``t_root``/``t_order``: T = (1 − root·q⁻¹)^order;
+    ``buffer_delay``: d_b values (-1: the network's sensor delay bound);
+    ``design_delay_offset``: d − d_b of the design row. Stage 1 screens the
+    grid of (hp_after_delay, lambda, t_root, t_order) at the first hc, d_b
+    and offset; stage 2 varies hc, d_b and the offset around the
+    ``neighbourhood`` best; both on the nominal plant with ``screen_runs``
+    seeds. The ``finalists`` best are then judged on the full validation
+    and the spread.
+    """
+
+    hc: tuple[float, ...] = (2.0, 1.0, 3.0)
+    hp_after_delay: tuple[float, ...] = (20.0, 30.0, 50.0, 80.0)
+    lam: tuple[float, ...] = (0.01, 0.03, 0.1, 0.3, 1.0)
+    t_root: tuple[float, ...] = (0.8, 0.85, 0.9, 0.93)
+    t_order: tuple[float, ...] = (2.0, 1.0, 3.0)
+    buffer_delay: tuple[float, ...] = (-1.0,)
+    design_delay_offset: tuple[float, ...] = (2.0, 0.0, 1.0, 3.0, 4.0)
+    screen_runs: int = 4
+    neighbourhood: int = 4
+    finalists: int = 3
 
 
 @dataclass(frozen=True)
@@ -360,6 +395,7 @@ class Config:
     compare: CompareSpec = field(default_factory=CompareSpec)
     spread: SpreadSpec = field(default_factory=SpreadSpec)
     requirements: RequirementsSpec = field(default_factory=RequirementsSpec)
+    tune: TuneSpec = field(default_factory=TuneSpec)
     network: Any = None
     source: str = "<config>"
 
@@ -374,8 +410,8 @@ def _fail(where: str, key: str, reason: str) -> ConfigError:
     return ConfigError(f"{where}: {key}: {reason}")
 
 
-def _coerce(where: str, key: str, value: Any, default: Any) -> Any:
-    """Check ``value`` against the type of the field's default."""
+def _coerce(where: str, key: str, value: Any, default: Any, allow_inf: bool = False) -> Any:
+    """Check ``value`` against the type of the field's default (``allow_inf``: +inf is a number too)."""
     if isinstance(default, bool):
         if not isinstance(value, bool):
             raise _fail(where, key, f"must be true or false (got {value!r})")
@@ -388,7 +424,7 @@ def _coerce(where: str, key: str, value: Any, default: Any) -> Any:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise _fail(where, key, f"must be a number (got {value!r})")
         value = float(value)
-        if not math.isfinite(value):
+        if not math.isfinite(value) and not (allow_inf and value == math.inf):
             raise _fail(where, key, f"must be finite (got {value!r})")
         return value
     if isinstance(default, str):
@@ -422,7 +458,8 @@ def _build(cls, table: Any, where: str, prefix: str, overrides: dict | None = No
             raise _fail(where, f"{prefix}.{key}", "unknown key")
         f = fields[name]
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-        kwargs[name] = _coerce(where, f"{prefix}.{key}", value, default)
+        # A requirement bound of inf is "not checked".
+        kwargs[name] = _coerce(where, f"{prefix}.{key}", value, default, allow_inf=cls is RequirementsSpec)
     return cls(**kwargs)
 
 
@@ -436,7 +473,7 @@ def parse_config(data: dict, source: str = "<config>") -> Config:
     """
     where = source
     known = {"plant", "sampling", "model", "identification", "gpc", "actuator", "codegen", "simulate",
-             "pi", "compare", "network", "can", "requirements"}
+             "pi", "compare", "network", "can", "requirements", "tune"}
     for key in data:
         if key not in known:
             raise _fail(where, key, f"unknown table (expected one of: {', '.join(sorted(known))})")
@@ -460,6 +497,7 @@ def parse_config(data: dict, source: str = "<config>") -> Config:
         compare=_build(CompareSpec, _without(data.get("compare", {}), "spread"), where, "compare"),
         spread=_build(SpreadSpec, _table(data.get("compare", {}), "spread"), where, "compare.spread"),
         requirements=_build(RequirementsSpec, data.get("requirements", {}), where, "requirements"),
+        tune=_build(TuneSpec, data.get("tune", {}), where, "tune"),
         source=source,
     )
     _check_ranges(cfg, where)
@@ -589,6 +627,12 @@ def _check_ranges(cfg: Config, where: str) -> None:
     need(cmp_.duration > 0, "compare.duration", f"must be > 0 (got {cmp_.duration!r})")
     need(cmp_.runs >= 1, "compare.runs", f"must be >= 1 (got {cmp_.runs})")
     need(cmp_.step != 0, "compare.step", "must be non-zero")
+    need(all(v > 0 for v in cmp_.steps), "compare.steps",
+         f"sizes must be > 0 (each gives a step up and a step down; got {list(cmp_.steps)!r})")
+    need(len(set(cmp_.steps)) == len(cmp_.steps), "compare.steps", f"names a size twice (got {list(cmp_.steps)!r})")
+    need(len(cmp_.steps) <= 20, "compare.steps", f"at most 20 sizes (got {len(cmp_.steps)})")
+    need(cmp_.scenario_duration >= 2 * cfg.T, "compare.scenario_duration",
+         f"must be at least two samples of T = {cfg.T!r} s (got {cmp_.scenario_duration!r})")
     sp = cfg.spread
     for name in sp.parameters:
         need(name in _SPREAD_PARAMETERS, "compare.spread.parameters",
@@ -597,6 +641,17 @@ def _check_ranges(cfg: Config, where: str) -> None:
     need(len(sp.parameters) <= 8, "compare.spread.parameters", f"at most 8 (2^n corners; got {len(sp.parameters)})")
     need(0 <= sp.percent < 100, "compare.spread.percent", f"must be in [0, 100) (got {sp.percent!r})")
     need(1 <= sp.runs <= 100_000, "compare.spread.runs", f"must be in 1..100000 (got {sp.runs})")
+    tu = cfg.tune
+    for key, lo, hi, integer in (("hc", 1, 1000, True), ("hp_after_delay", 1, 10_000, True), ("lam", 0, 1e12, False),
+                                 ("t_root", 0, 0.999, False), ("t_order", 0, 20, True),
+                                 ("buffer_delay", -1, 1000, True), ("design_delay_offset", 0, 1000, True)):
+        name = _TOML_NAMES.get(key, key)
+        for v in getattr(tu, key):
+            need(lo <= v <= hi and (not integer or v == int(v)), f"tune.{name}",
+                 f"values must be {'integers ' if integer else ''}in [{lo:g}, {hi:g}] (got {v!r})")
+    need(1 <= tu.screen_runs <= 10_000, "tune.screen_runs", f"must be in 1..10000 (got {tu.screen_runs})")
+    need(1 <= tu.neighbourhood <= 100, "tune.neighbourhood", f"must be in 1..100 (got {tu.neighbourhood})")
+    need(1 <= tu.finalists <= 100, "tune.finalists", f"must be in 1..100 (got {tu.finalists})")
     rq = cfg.requirements
     for f in dataclasses.fields(rq):
         v = getattr(rq, f.name)
@@ -688,7 +743,7 @@ def config_to_toml(cfg: Config, header: str = "") -> str:
         ("plant", cfg.plant), ("model", cfg.model), ("identification", cfg.identification),
         ("gpc", cfg.gpc), ("actuator", cfg.actuator), ("codegen", cfg.codegen),
         ("simulate", cfg.simulate), ("pi", cfg.pi), ("compare", cfg.compare),
-        ("compare.spread", cfg.spread), ("requirements", cfg.requirements),
+        ("compare.spread", cfg.spread), ("requirements", cfg.requirements), ("tune", cfg.tune),
     ]
     lines += ["[sampling]", f"T = {_toml_value(cfg.T)}", ""]
     for name, obj in sections:
