@@ -336,7 +336,7 @@ class TuneSpec:
     hc: tuple[float, ...] = (2.0, 1.0, 3.0)
     hp_after_delay: tuple[float, ...] = (20.0, 30.0, 50.0, 80.0)
     lam: tuple[float, ...] = (0.01, 0.03, 0.1, 0.3, 1.0)
-    t_root: tuple[float, ...] = (0.8, 0.85, 0.9, 0.93)
+    t_root: tuple[float, ...] = (0.8, 0.85, 0.9, 0.93, 0.95)
     t_order: tuple[float, ...] = (2.0, 1.0, 3.0)
     buffer_delay: tuple[float, ...] = (-1.0,)
     design_delay_offset: tuple[float, ...] = (2.0, 0.0, 1.0, 3.0, 4.0)

@@ -60,6 +60,7 @@ __all__ = [
     "judge",
     "evaluate",
     "with_limits",
+    "out_of_reach",
     "verdict_markdown",
     "requirements_markdown",
     "summary_line",
@@ -359,6 +360,20 @@ def _stable_table(val: Validation) -> list[str]:
     return lines
 
 
+def out_of_reach(rep: RequirementsReport) -> list[str]:
+    """``requirement: scenario (limit response)`` for each step whose bound the voltage-at-the-limit response misses."""
+    spec, out = rep.spec, []
+    for key, bound, attr in (("rise_time_max", spec.rise_time_max, "rise"),
+                             ("settling_time_max", spec.settling_time_max, "t90")):
+        if math.isinf(bound):
+            continue
+        miss = [f"{name} ({_fmt(getattr(lim, attr), 1e3, 'ms')}{' to 90 %' if attr == 't90' else ''})"
+                for name, lim in rep.limits.items() if getattr(lim, attr) > bound]
+        if miss:
+            out.append(f"requirements.{key} ≤ {_fmt(bound, 1e3, 'ms')} for " + ", ".join(miss))
+    return out
+
+
 def _per_scenario(rep: RequirementsReport) -> list[str]:
     """The configured controller scenario by scenario, beside what the actuator limits allow."""
     val, name = rep.validation, rep.validation.configured
@@ -416,6 +431,10 @@ def requirements_markdown(rep: RequirementsReport) -> str:
         summary_line(rep) + ".",
         "",
     ]
+    reach = out_of_reach(rep)
+    if reach:
+        lines += ["Out of the actuator's reach (the plant is slower even with the voltage held at its limit, "
+                  "no network; codegen.feasibility): " + "; ".join(reach) + ".", ""]
     lines += _per_scenario(rep)
     for n in val.controllers:
         lines += [f"## {n}" + (" (configured)" if n == val.configured else ""), "",

@@ -17,18 +17,19 @@ seeds, a fixed candidate order, ties kept in that order):
    (``compare.runs`` seeds) and the plant spread (``compare.spread``), with
    PI and Smith run once for the speed-up requirement.
 
-A candidate's screening score is the relative excess over the requirements
-summed over *every* scenario and setpoint segment, not only the worst one
-the verdict judges (so the small steps count even when a bound is out of
-physical reach for the largest): each metric above its bound adds
-(value − bound)/bound, at most 10; a bound of 0 adds the measured share in
-%, at most 10; an unstable plant or a metric that never happens adds 100.
-Ties go to the shorter worst mean settling. The winner is the finalist with
-the fewest failed requirements of the verdict, then the smallest score
-(the verdict's excess plus the per-scenario one, the spread included),
-then the shortest settling. A candidate whose
-design is unstable on its own model (:class:`codegen.gpc.DesignError`) is
-skipped.
+A candidate's score is lexicographic: first the number of violated
+constraints, each (scenario segment, requirement) pair one constraint —
+rise and settling (means over the runs), overshoot and the error after
+``error_time`` (worst run), the share at a voltage limit, and the
+stability of each plant — over *every* scenario, not only the worst one
+the verdict judges, so the small steps count even when a bound is out of
+physical reach for the largest; a rise or settling bound the plant misses
+even with the voltage at its limit (:mod:`codegen.feasibility`) is left
+out for that scenario. Then the summed relative excess of the violated
+ones ((value − bound)/bound, at most 10; a bound of 0 adds the share in %,
+at most 10; 100 for an unstable plant), then the worst mean settling time:
+settling is minimised subject to the requirements. The finalists add the
+verdict's spread and speed-up requirements to the constraints.
 """
 
 from __future__ import annotations
@@ -163,25 +164,44 @@ def _excess(value: float, bound: float) -> float:
     return min((value - bound) / bound, _CAP) if bound > 0 else min(value, _CAP)
 
 
-def _scenario_violation(val, name: str, spec) -> float:
-    """The requirements' excess summed over every scenario and segment (not only the worst one).
+def _scenario_terms(val, name: str, spec, limits: dict) -> tuple[int, float]:
+    """(violated constraints, their summed capped excess) of every scenario and segment, not only the worst.
 
-    The verdict judges the worst scenario, usually the largest step, where
-    a bound may be out of physical reach; summing over the scenarios keeps
-    the small steps, where it is not, in the score.
+    Each (scenario segment, requirement) is one constraint: rise and
+    settling (means over the runs), overshoot and the error after
+    ``error_time`` (worst run), the share at a voltage limit (worst run),
+    and the stability of each plant. A rise or settling bound that the
+    plant misses even with the voltage at its limit (``limits``:
+    :func:`codegen.feasibility.limit_responses`) is left out for that
+    scenario: no candidate can meet it, so it must not steer the search.
     """
-    total = 0.0
+    count, total = 0, 0.0
+
+    def term(value: float, bound: float) -> None:
+        nonlocal count, total
+        e = _excess(value, bound)
+        if e > 0.0:
+            count, total = count + 1, total + e
+
     for pr in [val.nominal[name]] + list(val.spread.get(name, ())):
-        total += _UNSTABLE * int(np.count_nonzero([not np.all(sm.stable) for sm in pr.scenarios]))
+        bad = sum(1 for sm in pr.scenarios if not np.all(sm.stable))
+        count, total = count + bad, total + _UNSTABLE * bad
     for sm in val.nominal[name].scenarios:
+        lim = limits.get(sm.scenario.name)
         for j in range(sm.overshoot_pct.shape[1]):
-            total += _excess(float(np.max(sm.overshoot_pct[:, j])), spec.overshoot_max_pct)
-            total += _excess(float(np.max(sm.error_pct[:, j])), spec.error_max_pct)
+            term(float(np.max(sm.overshoot_pct[:, j])), spec.overshoot_max_pct)
+            term(float(np.max(sm.error_pct[:, j])), spec.error_max_pct)
             if sm.scenario.step_like:
-                total += _excess(float(np.mean(sm.rise_time_s[:, j])), spec.rise_time_max)
-                total += _excess(float(np.mean(sm.settling_time_s[:, j])), spec.settling_time_max)
-        total += _excess(float(np.max(sm.saturated_pct)), spec.saturated_max_pct)
-    return total
+                rise, settle = float(np.mean(sm.rise_time_s[:, j])), float(np.mean(sm.settling_time_s[:, j]))
+                if lim is None or lim.rise <= spec.rise_time_max or not math.isfinite(rise):
+                    term(rise, spec.rise_time_max)
+                if lim is None or lim.t90 <= spec.settling_time_max or not math.isfinite(settle):
+                    term(settle, spec.settling_time_max)
+        term(float(np.max(sm.saturated_pct)), spec.saturated_max_pct)
+    return count, total
+
+
+_VERDICT_ONLY = ("robust_overshoot_max_pct", "robust_settling_max", "speedup_min")
 
 
 def _axis(values: Sequence[float]) -> list[int]:
@@ -228,7 +248,10 @@ def tune(cfg: Config, design: Config, *, progress: Callable[[str, int, int], Non
     from .requirements import judge_controller
     from .validation import merge_validations, validate
 
+    from .feasibility import limit_responses
+
     spec = cfg.requirements
+    limits = limit_responses(cfg, design)
     base_bd, _ = buffer_settings(dataclasses.replace(design, gpc=dataclasses.replace(design.gpc, buffer_delay=-1)))
     first, around = _grid(cfg, base_bd)
     screen_cfg = dataclasses.replace(cfg, compare=dataclasses.replace(cfg.compare, runs=cfg.tune.screen_runs))
@@ -245,9 +268,9 @@ def tune(cfg: Config, design: Config, *, progress: Callable[[str, int, int], Non
             if val is None:
                 s = Scored(c, 10**6, math.inf, math.inf, stage, ("design",))
             else:
-                failed, _, names = _violation(judge_controller(val, "gpc_tuned", spec))
-                s = Scored(c, failed, _scenario_violation(val, "gpc_tuned", spec),
-                           _worst_settling(val, "gpc_tuned"), stage, names)
+                _, _, names = _violation(judge_controller(val, "gpc_tuned", spec))
+                count, total = _scenario_terms(val, "gpc_tuned", spec, limits)
+                s = Scored(c, count, total, _worst_settling(val, "gpc_tuned"), stage, names)
             seen[c] = s
             order.append(s)
             if progress is not None:
@@ -255,7 +278,7 @@ def tune(cfg: Config, design: Config, *, progress: Callable[[str, int, int], Non
 
     def ranked() -> list[Scored]:
         ok = [s for s in seen.values() if s.failed < 10**6]
-        return sorted(ok, key=lambda s: (s.violation, s.settling))
+        return sorted(ok, key=lambda s: s.key)
 
     screen(first, "screen")
     if not ranked():
@@ -272,16 +295,17 @@ def tune(cfg: Config, design: Config, *, progress: Callable[[str, int, int], Non
         from .requirements import judge
 
         rep = judge(val, spec)
-        failed, total, names = _violation(rep.checks["gpc_tuned"])
-        total += _scenario_violation(val, "gpc_tuned", spec)
+        checks = rep.checks["gpc_tuned"]
+        _, _, names = _violation(checks)
+        count, total = _scenario_terms(val, "gpc_tuned", spec, limits)
+        extra = _violation([c for c in checks if c.key in _VERDICT_ONLY])
+        failed, total = count + extra[0], total + extra[1]
         finals.append((Scored(s.candidate, failed, total, _worst_settling(val, "gpc_tuned"), "final", names),
                        cand_cfg, rep))
         if progress is not None:
             progress("final", i + 1, len(top))
     best, best_cfg, best_rep = min(finals, key=lambda f: f[0].key)
-    from .requirements import with_limits
-
-    return TuneResult(best=best, config=best_cfg, report=with_limits(best_rep, cfg, design), screened=tuple(order),
+    return TuneResult(best=best, config=best_cfg, report=dataclasses.replace(best_rep, limits=limits), screened=tuple(order),
                       finals=tuple(f[0] for f in finals))
 
 

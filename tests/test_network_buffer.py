@@ -30,7 +30,8 @@ BUILD_ROOT = ROOT / "build" / "cffi"
 
 def _buffered_cfg(numeric_type: str = "float32", **gpc):
     cfg = load_config(IDENT)
-    g = dataclasses.replace(cfg.gpc, **gpc)
+    # The automatic d_b and d unless a test sets them.
+    g = dataclasses.replace(cfg.gpc, **{"buffer_delay": -1, "buffered_design_delay": -1, **gpc})
     return dataclasses.replace(cfg, gpc=g, codegen=dataclasses.replace(cfg.codegen, method="buffered",
                                                                          numeric_type=numeric_type))
 

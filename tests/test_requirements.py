@@ -9,9 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tools import paper_identified
+
 from codegen.cli import main
 from codegen.config import RequirementsSpec, config_to_toml, load_config
 from codegen.requirements import (
+    out_of_reach,
     REQUIREMENTS,
     design_rise_warning,
     failure_message,
@@ -24,7 +27,7 @@ from codegen.validation import validate
 
 ROOT = Path(__file__).resolve().parents[1]
 CFG = load_config(ROOT / "configs/dq250.toml")
-IDENT = load_config(ROOT / "configs/dq250_identified.toml")
+IDENT = paper_identified(ROOT / "configs/dq250_identified.toml")
 KEYS = [r.key for r in REQUIREMENTS]
 LOOSE = RequirementsSpec(rise_time_max=1e9, overshoot_max_pct=1e9, settling_time_max=1e9, error_time=0.02,
                          error_max_pct=1e9, saturated_max_pct=100.0, robust_overshoot_max_pct=1e9,
@@ -272,3 +275,9 @@ def test_the_voltage_at_the_limit_response_is_reported_and_bounds_the_closed_loo
             assert rise_end > 0
     rep = dataclasses.replace(judge(val, LOOSE), limits=lim)
     assert "voltage at the limit: rise / 90 % at [ms]" in requirements_markdown(rep)
+    # A rise bound below every limit response is out of reach for every step; an inf bound for none.
+    fast = dataclasses.replace(LOOSE, rise_time_max=1e-3, settling_time_max=math.inf)
+    reach = out_of_reach(dataclasses.replace(judge(val, fast), limits=lim))
+    assert len(reach) == 1 and reach[0].startswith("requirements.rise_time_max ≤ 1 ms for ")
+    assert all(name in reach[0] for name in lim)
+    assert out_of_reach(dataclasses.replace(judge(val, LOOSE), limits=lim)) == []

@@ -42,8 +42,9 @@ def test_a_candidate_becomes_a_free_horizon_buffered_config_that_keeps_the_paper
     assert cfg.codegen.method == "buffered" and g.horizon_rule == "free"
     assert (g.hc, g.hp_after_delay, g.lam, g.t_filter) == (2, 50, 0.1, (1.0, -1.8, 0.81))
     assert (g.buffer_delay, g.buffered_design_delay) == (6, 8)
-    # The paper's rows keep the identified design's λ (it was the common one there).
-    assert g.lambda_scheduled == g.lambda_average == g.lambda_identification == IDENT.gpc.lam
+    # The paper's rows keep the identified design's λ (its per-method one, else the common one).
+    paper_lam = IDENT.gpc.lambda_scheduled if IDENT.gpc.lambda_scheduled >= 0 else IDENT.gpc.lam
+    assert g.lambda_scheduled == g.lambda_average == g.lambda_identification == paper_lam
     md = design_method(cfg, "buffered", check=False, analyse=False)
     assert md.rows[0].d == 8 and md.buffer_delay == 6 and md.rows[0].t_filter == (1.0, -1.8, 0.81)
     # The written config reads back as the same design.

@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tools import paper_identified
+
 from codegen.closedloop import PhysicalPlant, make_controllers, run_closed_loop
 from codegen.compare import CompareError, _run_links, _stack_links, make_scenario
 from codegen.config import PlantParams, SpreadSpec, load_config
@@ -20,7 +22,7 @@ from codegen.validation import check_validation, validate, validation_csv, valid
 
 ROOT = Path(__file__).resolve().parents[1]
 CFG = load_config(ROOT / "configs/dq250.toml")
-IDENT = load_config(ROOT / "configs/dq250_identified.toml")
+IDENT = paper_identified(ROOT / "configs/dq250_identified.toml")
 
 
 def tiny(cfg=CFG, *, percent=20.0, parameters=("K",), spread_runs=2, runs=2, duration=0.05, error_time=0.02,

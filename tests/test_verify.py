@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from tools import have_tool, need_tool
+from tools import have_tool, need_tool, paper_identified
 
 from codegen.build import render_all, render_files
 from codegen.cli import main
@@ -114,7 +114,7 @@ def test_a_stale_c_is_caught_at_the_first_sample_it_differs(tmp_path):
 
 def test_c_of_another_design_shape_is_an_interface_failure(tmp_path, capsys):
     need_tool("cc")
-    d = _write(render_files(load_config(IDENT), analyse=False), tmp_path / "c")
+    d = _write(render_files(paper_identified(IDENT), analyse=False), tmp_path / "c")
     cfg = load_config(PAPER)
     problems = interface_problems(detect_variants(d, cfg)[0], cfg)
     assert any("N_Y is 4" in p for p in problems) and any("N_DU is 14" in p for p in problems)
