@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from codegen.config import load_config  # noqa: E402
-from codegen.requirements import evaluate, summary_line, verdict_markdown  # noqa: E402
+from codegen.campaign.requirements import evaluate, summary_line, verdict_markdown  # noqa: E402
 
 __all__ = ["main"]
 

@@ -71,7 +71,7 @@ def cmd_identify(args) -> int:
 
 
 def _warn_slow_design(cfg, label: str = "") -> None:
-    from .requirements import design_rise_warning
+    from .campaign.requirements import design_rise_warning
 
     msg = design_rise_warning(cfg)
     if msg:
@@ -100,9 +100,9 @@ def cmd_tune(args) -> int:
     # Like compare: --config brings [requirements], [compare], [compare.spread]
     # and [tune]; the identified config the model the candidates are built from.
     from .files import write_text_atomic
-    from .requirements import summary_line, verdict_markdown
+    from .campaign.requirements import summary_line, verdict_markdown
     from .tune import tune, tuned_config_text
-    from .validation import check_validation
+    from .campaign.validation import check_validation
 
     cfg = _load(args)
     ident = args.identified or args.config.with_name(f"{args.config.stem}_identified.toml")
@@ -132,13 +132,14 @@ def cmd_tune(args) -> int:
 
 def cmd_compare(args) -> int:
     # The [requirements], [compare] and [compare.spread] of --config apply
-    # (see codegen.requirements); the identified config brings the controllers.
+    # (see codegen.campaign.requirements); the identified config brings the controllers.
     import dataclasses
 
     from .compare import check_options, compare, comparison_files, summary_text
     from .files import write_files_atomic
-    from .requirements import evaluate, failure_message, requirements_files, summary_line, verdict_markdown
-    from .validation import check_validation
+    from .campaign.requirements import (evaluate, failure_message, requirements_files, summary_line,
+                                        verdict_markdown)
+    from .campaign.validation import check_validation
 
     cfg = _load(args)
     runs, scenario = check_options(cfg, args.runs, args.scenario)

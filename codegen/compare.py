@@ -465,7 +465,7 @@ class BatchResult:
 def _run_links(plant, controller, links: _Links, r: np.ndarray, u0: float, y0: float) -> BatchResult:
     # r is (n,), one setpoint for every run, or (n, runs), one per run: the
     # batch twins only combine r elementwise, so each run's operations are
-    # those of a scalar run with its own setpoint (codegen.validation batches
+    # those of a scalar run with its own setpoint (codegen.campaign.validation batches
     # the scenarios of one length that way).
     n, runs = links.sc_held.shape
     per_run = np.ndim(r) == 2
@@ -873,7 +873,8 @@ def metrics_markdown(comp: Comparison) -> str:
         lines += [f"## {case.key}: {case.title}", "",
                   f"Design `{case.design}`, operating point u0 = {case.u0:.6g} V, y0 = {case.y0:.6g} m, "
                   f"u limits [{lo:g}, {hi:g}] V.", ""]
-        lines += _table(case, CONTROLLER_NAMES, comp.runs)
+        # The paper's six, then the configured controller when it is not one of them.
+        lines += _table(case, CONTROLLER_NAMES + tuple(n for n in case.names if n == "gpc_tuned"), comp.runs)
         lines.append("")
     lines += ["## Scheduling τ rule: message vs age", "",
               "`message`: τ of each received frame enters the window when it arrives; `age`: the age of "

@@ -143,7 +143,7 @@ def _validation_axes(val, ylabel: str, title: str):
 def validation_figures(val) -> dict[str, bytes]:
     """fig7_physical.png / fig8_physical.png: y(t) and u(t) of every controller, first seed, first validation step.
 
-    The scenario is :attr:`codegen.validation.Validation.example_scenario`
+    The scenario is :attr:`codegen.campaign.validation.Validation.example_scenario`
     (the step up of the smallest ``compare.steps`` size) on the nominal
     plant, as Figs 7 and 8 of the paper show the step of each controller.
     """

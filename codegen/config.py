@@ -270,7 +270,7 @@ class CompareSpec:
     ``steps`` (m, each > 0) and ``scenario_duration`` (s) set the validation
     scenarios the requirements are judged on: a step up and a step down of
     each size from the operating point, a ramp and a sequence, every
-    setpoint held ``scenario_duration`` (see :mod:`codegen.validation`).
+    setpoint held ``scenario_duration`` (see :mod:`codegen.campaign.validation`).
     """
 
     scenario: str = "step"

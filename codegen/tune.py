@@ -2,7 +2,7 @@
 
 The search looks at the loop that matters: the physical simulator with the
 network's jittering delays (the validation scenarios of
-:mod:`codegen.validation`), not the design model. Candidates are the
+:mod:`codegen.campaign.validation`), not the design model. Candidates are the
 buffered method (:func:`codegen.delays.buffer_settings`) with a T-filter
 T = (1 − root·q⁻¹)^order and free horizons; the axes are ``[tune]``
 (:class:`codegen.config.TuneSpec`). Three stages, all deterministic (fixed
@@ -24,7 +24,7 @@ rise and settling (means over the runs), overshoot and the error after
 stability of each plant — over *every* scenario, not only the worst one
 the verdict judges, so the small steps count even when a bound is out of
 physical reach for the largest; a rise or settling bound the plant misses
-even with the voltage at its limit (:mod:`codegen.feasibility`) is left
+even with the voltage at its limit (:mod:`codegen.campaign.feasibility`) is left
 out for that scenario. Then the summed relative excess of the violated
 ones ((value − bound)/bound, at most 10; a bound of 0 adds the share in %,
 at most 10; 100 for an unstable plant), then the worst mean settling time:
@@ -115,7 +115,7 @@ class TuneResult:
 
     best: Scored
     config: Config
-    report: object  # codegen.requirements.RequirementsReport of the winner
+    report: object  # codegen.campaign.requirements.RequirementsReport of the winner
     screened: tuple[Scored, ...]
     finals: tuple[Scored, ...]
 
@@ -125,7 +125,7 @@ _UNSTABLE = 100.0  # an unstable plant, or a metric that never happens (never se
 
 
 def _violation(checks) -> tuple[int, float, tuple[str, ...]]:
-    from .requirements import FAIL
+    from .campaign.requirements import FAIL
 
     failed, total, names = 0, 0.0, []
     for c in checks:
@@ -172,7 +172,7 @@ def _scenario_terms(val, name: str, spec, limits: dict) -> tuple[int, float]:
     ``error_time`` (worst run), the share at a voltage limit (worst run),
     and the stability of each plant. A rise or settling bound that the
     plant misses even with the voltage at its limit (``limits``:
-    :func:`codegen.feasibility.limit_responses`) is left out for that
+    :func:`codegen.campaign.feasibility.limit_responses`) is left out for that
     scenario: no candidate can meet it, so it must not steer the search.
     """
     count, total = 0, 0.0
@@ -245,10 +245,10 @@ def tune(cfg: Config, design: Config, *, progress: Callable[[str, int, int], Non
     TuneError
         When no candidate of the space gives a design.
     """
-    from .requirements import judge_controller
-    from .validation import merge_validations, validate
+    from .campaign.requirements import judge_controller
+    from .campaign.validation import merge_validations, validate
 
-    from .feasibility import limit_responses
+    from .campaign.feasibility import limit_responses
 
     spec = cfg.requirements
     limits = limit_responses(cfg, design)
@@ -292,7 +292,7 @@ def tune(cfg: Config, design: Config, *, progress: Callable[[str, int, int], Non
     for i, s in enumerate(top):
         cand_cfg = apply_candidate(design, s.candidate)
         val = merge_validations(validate(cfg, cand_cfg, names=("gpc_tuned",), spread=True), baselines)
-        from .requirements import judge
+        from .campaign.requirements import judge
 
         rep = judge(val, spec)
         checks = rep.checks["gpc_tuned"]

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from codegen.closedloop import configured_controller_name
 from codegen.config import load_config
-from codegen.requirements import evaluate
+from codegen.campaign.requirements import evaluate
 
 ROOT = Path(__file__).resolve().parents[1]
 CFG = load_config(ROOT / "configs" / "dq250.toml")

@@ -36,8 +36,8 @@ from __future__ import annotations
 import dataclasses
 import itertools
 
-from .config import PlantParams, SpreadSpec
-from .errors import CodegenError
+from ..config import PlantParams, SpreadSpec
+from ..errors import CodegenError
 
 __all__ = ["SpreadError", "NO_EFFECT", "spread_base", "spread_plants"]
 

@@ -10,7 +10,7 @@ one is *configured*). Its own ``[requirements]`` and ``[compare.spread]``
 tables, if it has any, are not used.
 
 What each requirement measures (per controller, the worst case over the
-scenarios of :mod:`codegen.validation`; a bound of ``inf`` is not checked):
+scenarios of :mod:`codegen.campaign.validation`; a bound of ``inf`` is not checked):
 
 ==============================  ============================================================================
 ``rise_time_max``               10–90 % rise time, mean over the runs, worst setpoint step (the steps and the
@@ -20,7 +20,7 @@ scenarios of :mod:`codegen.validation`; a bound of ``inf`` is not checked):
 ``error_max_pct``               |r − y| ``error_time`` s after each setpoint change (for the ramp: after r
                                 reaches its final value), in % of the change, worst run and segment
 ``saturated_max_pct``           share of samples with the sent voltage at an actuator limit, worst run
-stability                       every run of every scenario stable (:mod:`codegen.validation`) on the
+stability                       every run of every scenario stable (:mod:`codegen.campaign.validation`) on the
                                 nominal plant and, where the spread ran, on every spread plant
 ``robust_overshoot_max_pct``    overshoot over the spread plants, worst run
 ``robust_settling_max``         2 % settling, mean over the runs, worst spread plant and setpoint step
@@ -45,7 +45,7 @@ from typing import Callable, Iterable
 
 import numpy as np
 
-from .config import Config, RequirementsSpec
+from ..config import Config, RequirementsSpec
 from .validation import PlantRun, Validation, _max, _mean, validate, validation_csv
 
 __all__ = [
@@ -231,7 +231,7 @@ def judge_controller(val: Validation, name: str, spec: RequirementsSpec) -> tupl
         out.append(_not_run(by["robust_settling_max"], spec.robust_settling_max))
     if "pi" in val.nominal and "smith" in val.nominal:
         add("speedup_min", _speedups(val, name))
-    else:  # a validation of other controllers only (see codegen.validation.merge_validations)
+    else:  # a validation of other controllers only (see codegen.campaign.validation.merge_validations)
         out.append(_not_run(by["speedup_min"], spec.speedup_min))
     return tuple(out)
 
@@ -243,7 +243,7 @@ class RequirementsReport:
     validation: Validation
     spec: RequirementsSpec
     checks: dict[str, tuple[Check, ...]]
-    # Step scenario → the plant's response with the voltage at its limit (codegen.feasibility).
+    # Step scenario → the plant's response with the voltage at its limit (codegen.campaign.feasibility).
     limits: dict = dataclasses.field(default_factory=dict)
 
     @property
@@ -262,7 +262,7 @@ def judge(val: Validation, spec: RequirementsSpec) -> RequirementsReport:
 
 def evaluate(cfg: Config, design: Config | None = None, *, runs=None,
              progress: Callable[[int, int], None] | None = None) -> RequirementsReport:
-    """:func:`codegen.validation.validate`, then :func:`judge` against ``cfg.requirements``.
+    """:func:`codegen.campaign.validation.validate`, then :func:`judge` against ``cfg.requirements``.
 
     On the physical plant the report also holds, per step scenario, the
     plant's response with the voltage at its limit (what the actuator allows).
@@ -272,7 +272,7 @@ def evaluate(cfg: Config, design: Config | None = None, *, runs=None,
 
 
 def with_limits(rep: RequirementsReport, cfg: Config, design: Config | None) -> RequirementsReport:
-    """``rep`` with :func:`codegen.feasibility.limit_responses` when it ran on the physical plant."""
+    """``rep`` with :func:`codegen.campaign.feasibility.limit_responses` when it ran on the physical plant."""
     if design is None or rep.validation.plant_kind != "physical":
         return rep
     from .feasibility import limit_responses
@@ -380,7 +380,7 @@ def _per_scenario(rep: RequirementsReport) -> list[str]:
     lines = [f"## {name} per scenario (nominal plant)", "",
              "Mean over the runs for rise and settling, worst run otherwise. *Voltage at the limit*: the plant's "
              "response from rest with u held at the limit in the step's direction and no network "
-             "(codegen.feasibility): its 10–90 % rise, and when it reaches 90 %.", "",
+             "(codegen.campaign.feasibility): its 10–90 % rise, and when it reaches 90 %.", "",
              "| scenario | rise [ms] | overshoot [%] | settling [ms] | error [% of step] | at a limit [%] | "
              "voltage at the limit: rise / 90 % at [ms] |",
              "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
@@ -434,7 +434,7 @@ def requirements_markdown(rep: RequirementsReport) -> str:
     reach = out_of_reach(rep)
     if reach:
         lines += ["Out of the actuator's reach (the plant is slower even with the voltage held at its limit, "
-                  "no network; codegen.feasibility): " + "; ".join(reach) + ".", ""]
+                  "no network; codegen.campaign.feasibility): " + "; ".join(reach) + ".", ""]
     lines += _per_scenario(rep)
     for n in val.controllers:
         lines += [f"## {n}" + (" (configured)" if n == val.configured else ""), "",
@@ -454,7 +454,7 @@ def requirements_files(rep: RequirementsReport, out_dir: Path | str) -> dict[Pat
     files: dict[Path, bytes | str] = {out / "requirements.md": requirements_markdown(rep),
                                       out / "validation.csv": validation_csv(rep.validation)}
     if rep.validation.plant_kind == "physical":
-        from .compare_plots import validation_figures
+        from ..compare_plots import validation_figures
 
         for name, data in validation_figures(rep.validation).items():
             files[out / name] = data
@@ -475,9 +475,9 @@ def design_rise_warning(cfg: Config) -> str | None:
     from rest; its 10–90 % rise time against the bound. None when it is
     fast enough or the bound is inf.
     """
-    from .compare import step_metrics
-    from .delays import design_method
-    from .gpc import closed_loop_arx
+    from ..compare import step_metrics
+    from ..delays import design_method
+    from ..gpc import closed_loop_arx
 
     bound = cfg.requirements.rise_time_max
     if not math.isfinite(bound):

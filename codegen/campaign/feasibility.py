@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .config import PlantParams
+from ..config import PlantParams
 
 __all__ = ["LimitResponse", "fastest_step", "limit_responses"]
 
@@ -40,8 +40,8 @@ class LimitResponse:
 def fastest_step(params: PlantParams, T: float, u0: float, u_limits: tuple[float, float], delta: float,
                  duration: float) -> LimitResponse:
     """The voltage-at-the-limit response of the simulator to a step of ``delta`` [m] (see the module docstring)."""
-    from .plant import PlantModel
-    from .simulator import Simulator
+    from ..plant import PlantModel
+    from ..simulator import Simulator
 
     sim = Simulator(PlantModel(params), T)
     u = u_limits[1] if delta > 0 else u_limits[0]

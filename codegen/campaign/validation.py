@@ -15,7 +15,7 @@ equilibrium for the design's u0: y0 is that equilibrium's x_p (a spread
 plant with another K or A_t has another y0), and the setpoints and the
 controllers' bumpless start are taken around it. The nominal plant runs
 every controller of :func:`codegen.closedloop.make_controllers` over
-``compare.runs`` seeds; each spread plant (:mod:`codegen.spread`) runs the
+``compare.runs`` seeds; each spread plant (:mod:`codegen.campaign.spread`) runs the
 configured controller, PI and Smith over ``compare.spread.runs`` seeds.
 Seed i is the network realisation ``network.seed + i`` for every controller,
 plant and scenario of one length (``pi_no_delay``: no delay, no loss), as
@@ -55,11 +55,11 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .closedloop import ArxPlant, PhysicalPlant, configured_controller_name, make_controllers
-from .compare import (BatchResult, CompareError, Scenario, _run_links, _stack_links, _zero_net, check_options,
+from ..closedloop import ArxPlant, PhysicalPlant, configured_controller_name, make_controllers
+from ..compare import (BatchResult, CompareError, Scenario, _run_links, _stack_links, _zero_net, check_options,
                       make_scenario, step_metrics)
-from .config import Config
-from .network import realise
+from ..config import Config
+from ..network import realise
 from .spread import spread_plants
 
 __all__ = [
@@ -146,7 +146,7 @@ def check_validation(cfg: Config, design: Config | None = None) -> None:
     CompareError
         A design with another sample time, or a ``requirements.error_time``
         that falls after the end of a scenario segment.
-    codegen.spread.SpreadError
+    codegen.campaign.spread.SpreadError
         A spread parameter that cannot be spread.
     """
     if design is not None and design.T != cfg.T:
@@ -352,7 +352,7 @@ def validate(cfg: Config, design: Config | None = None, *, runs=None, names: Seq
 
     Raises
     ------
-    CompareError, codegen.spread.SpreadError
+    CompareError, codegen.campaign.spread.SpreadError
         Bad options (see :func:`check_validation`), or a spread plant without
         a valve equilibrium at u0.
     """
@@ -381,8 +381,8 @@ def validate(cfg: Config, design: Config | None = None, *, runs=None, names: Seq
         plants = [("nominal", ArxPlant(dc.model.A, dc.model.B, u0, dc.model.y0), float(dc.model.y0))]
         spread_list: list[tuple[str, object]] = []
     else:
-        from .plant import PlantModel
-        from .simulator import Simulator
+        from ..plant import PlantModel
+        from ..simulator import Simulator
 
         def physical(label, params):
             sim = Simulator(PlantModel(params), cfg.T)
