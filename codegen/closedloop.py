@@ -22,6 +22,7 @@ __all__ = [
     "pi_tuning",
     "make_controllers",
     "paper_settings",
+    "paper_design",
     "configured_controller_name",
     "run_closed_loop",
 ]
@@ -112,6 +113,14 @@ def paper_settings(cfg: Config) -> Config:
     """``cfg`` with the paper's GPC settings: its horizon rule and no T-filter (λ per method as set)."""
     g = paper_horizons(cfg.gpc, len(cfg.model.A) - 1)
     return dataclasses.replace(cfg, gpc=dataclasses.replace(g, t_filter=(1.0,)))
+
+
+def paper_design(cfg: Config) -> Config:
+    """``cfg`` as the paper designs it: :func:`paper_settings`, gain scheduling, the scheduled method's λ as λ."""
+    p = paper_settings(cfg)
+    lam = p.gpc.lambda_scheduled if p.gpc.lambda_scheduled >= 0 else p.gpc.lam
+    return dataclasses.replace(p, gpc=dataclasses.replace(p.gpc, lam=lam),
+                               codegen=dataclasses.replace(p.codegen, method="gain_scheduled"))
 
 
 def _is_paper(cfg: Config) -> bool:

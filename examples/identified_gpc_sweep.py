@@ -6,6 +6,7 @@ the worst overshoot as a fraction of the step (negative: never reached) and the 
 samples at a voltage limit. Designs are not stability-checked here: the loop shows it.
 """
 import numpy as np, dataclasses, itertools
+from codegen.closedloop import paper_design
 from codegen.config import load_config
 from codegen.closedloop import *
 from codegen.network import realise
@@ -13,7 +14,8 @@ from codegen.delays import design_method
 from codegen.controllers import GpcController
 from codegen.simulator import Simulator
 from codegen.plant import PlantModel
-cfg0=load_config('configs/dq250_identified.toml')
+# The paper's settings of the identified model (the shipped config is the tuned design).
+cfg0=paper_design(load_config('configs/dq250_identified.toml'))
 sim=Simulator(PlantModel(cfg0.plant),cfg0.T)
 n=400; y0=cfg0.model.y0; u0=cfg0.model.u0
 r=np.full(n,y0+0.01); r[:10]=y0

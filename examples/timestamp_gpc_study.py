@@ -50,7 +50,7 @@ import time
 
 import numpy as np
 
-from codegen.closedloop import ArxPlant, PhysicalPlant, make_controllers, run_closed_loop
+from codegen.closedloop import ArxPlant, PhysicalPlant, make_controllers, paper_design, run_closed_loop
 from codegen.config import load_config
 from codegen.controllers import GpcController, RstTable
 from codegen.delays import design_method
@@ -222,7 +222,8 @@ def main() -> None:
     t0 = time.perf_counter()
 
     # --- 1. physical simulator, identified design ------------------------------------------
-    cfg = load_config("configs/dq250_identified.toml")
+    # The paper's settings of the identified model (the shipped config is the tuned design).
+    cfg = paper_design(load_config("configs/dq250_identified.toml"))
     g = cfg.gpc
     d_ca = mean_command_age(cfg)
     sim = Simulator(PlantModel(cfg.plant), cfg.T)

@@ -25,17 +25,12 @@ def need_tool(name: str = "cc") -> str:
 
 
 def paper_identified(path):
-    """The identified config at ``path`` with the paper's settings: horizon rule, no T-filter, gain scheduling.
+    """The identified config at ``path`` as the paper designs it (horizon rule, no T-filter, gain scheduling).
 
     The shipped identified config is the tuned (buffered) design; tests of the
     paper's rows and of the gain-scheduled interface use this form of it.
     """
-    import dataclasses
-
-    from codegen.closedloop import paper_settings
+    from codegen.closedloop import paper_design
     from codegen.config import load_config
 
-    cfg = paper_settings(load_config(path))
-    lam = cfg.gpc.lambda_scheduled if cfg.gpc.lambda_scheduled >= 0 else cfg.gpc.lam
-    return dataclasses.replace(cfg, gpc=dataclasses.replace(cfg.gpc, lam=lam),
-                               codegen=dataclasses.replace(cfg.codegen, method="gain_scheduled"))
+    return paper_design(load_config(path))
