@@ -129,6 +129,21 @@ def gamma_n(m: int, u: float) -> float:
     return m * u / (1.0 - m * u)
 
 
+def _filter_push(t, hist: list, x: float) -> float:
+    """One step of T x_f = x (t = T's coefficients after the leading 1): push x_f into ``hist``.
+
+    Returns the sum of the magnitudes that formed x_f (the scale of its rounding error).
+    """
+    xf, mag = x, abs(x)
+    for ti, h in zip(t, hist):
+        p = ti * h
+        xf -= p
+        mag += abs(p)
+    hist.pop()
+    hist.insert(0, xf)
+    return mag
+
+
 class DesignGpc:
     """The design-level float64 GPC in matrix form (see the module docstring), on the controller step interface.
 
@@ -324,21 +339,8 @@ class DesignGpc:
         self._rec_u.append(self.u_prev)
         self._rec_du.append(tuple(duh))
         # T y_f = y and T r_f = r, one step of each recursion; δ bounds its residual.
-        yfh, rfh = self.yfh, self.rfh
-        yf, my = y, abs(y)
-        for ti, x in zip(t, yfh):
-            p = ti * x
-            yf -= p
-            my += abs(p)
-        rf, mr = r, abs(r)
-        for ti, x in zip(t, rfh):
-            p = ti * x
-            rf -= p
-            mr += abs(p)
-        yfh.pop()
-        yfh.insert(0, yf)
-        rfh.pop()
-        rfh.insert(0, rf)
+        my = _filter_push(t, self.yfh, y)
+        mr = _filter_push(t, self.rfh, r)
         dyh = self.dyh
         dyh.pop()
         dyh.insert(0, self.g_rec * my)
@@ -375,14 +377,7 @@ class DesignGpc:
         duh.pop()
         duh.insert(0, s_app)
         # T Δu_f = Δu (applied).
-        dufh = self.dufh
-        duf, md = s_app, abs(s_app)
-        for ti, x in zip(t, dufh):
-            p = ti * x
-            duf -= p
-            md += abs(p)
-        dufh.pop()
-        dufh.insert(0, duf)
+        md = _filter_push(t, self.dufh, s_app)
         self.ddh.pop()
         self.ddh.insert(0, self.g_rec * md)
         self.vh.pop()
