@@ -100,16 +100,46 @@ def test_the_identified_design_around_the_physical_simulator(tmp_path):
 
 
 def test_a_stale_c_is_caught_at_the_first_sample_it_differs(tmp_path):
-    """C rendered from another lambda has the same interface but other gains: verify fails at the setpoint step."""
+    """C rendered from another lambda has the same interface but other gains.
+
+    Its files name another design hash: verify reports the stale set before
+    running anything. With the hash comments removed (a hand-edited copy), the
+    closed loop still catches it at the setpoint step.
+    """
     need_tool("cc")
     cfg = load_config(PAPER)
     other = dataclasses.replace(cfg, gpc=dataclasses.replace(cfg.gpc, lam=2e-4))
     d = _write(render_files(other, analyse=False), tmp_path / "c")
     rep = _quick(cfg, d, only=("delays_zero",), scale=1.0)
+    (vr,) = rep.variants
+    assert rep.exit_status == 1 and not vr.scenarios
+    assert any(p.startswith("stale file set: generated from design sha256:") for p in vr.problems)
+    for path in d.iterdir():
+        text = path.read_text()
+        path.write_text(text.replace("from design sha256:", "from design hash:"))
+    rep = _quick(cfg, d, only=("delays_zero",), scale=1.0)
     (s,) = rep.variants[0].scenarios
     assert rep.exit_status == 1 and not s.bit_exact
     assert s.mismatch.sample == 100  # y = 0 and the Δu history 0 before: u = T r differs
     assert "MISMATCH" in summary_table(rep)
+
+
+def test_a_mixed_file_set_is_reported_before_anything_runs(tmp_path):
+    """New .c/.h beside the _tables.c of another build: which file carries which hash."""
+    need_tool("cc")
+    cfg = load_config(PAPER)
+    old = render_files(dataclasses.replace(cfg, gpc=dataclasses.replace(cfg.gpc, lam=2e-4)), analyse=False)
+    d = _write(render_files(cfg, analyse=False), tmp_path / "c")
+    (d / "clutch_gpc_tables.c").write_text(old["clutch_gpc_tables.c"])
+    rep = _quick(cfg, d, only=("delays_zero",))
+    (vr,) = rep.variants
+    assert rep.exit_status == 1 and not vr.scenarios
+    (msg,) = [p for p in vr.problems if "mixed" in p]
+    assert "clutch_gpc_tables.c sha256:" in msg and "clutch_gpc.c sha256:" in msg
+    # The matching set passes the file-set check.
+    _write(render_files(cfg, analyse=False), d)
+    (vr,) = _quick(cfg, d, only=("delays_zero",)).variants
+    assert not vr.problems and vr.ok
 
 
 def test_c_of_another_design_shape_is_an_interface_failure(tmp_path, capsys):
