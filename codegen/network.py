@@ -243,13 +243,15 @@ def realise(spec: NetworkSpec, n: int, seed: int | None = None) -> Realisation:
 class MeasurementBuffer:
     """Measurements kept by sample index; each sample the one of k − d_b is read.
 
-    A delay line indexed by age: after :meth:`read` has aged it, slot a
-    holds y of sample k − a and whether it was received. A new frame of
-    age τ <= d_b goes into slot τ (an older one is too late and dropped).
-    The value read is slot d_b; when that sample was not received (lost,
-    or superseded at the newest-message receiver), it is interpolated on
-    the line from the value read last sample (sample k − d_b − 1) to the
-    oldest received newer sample, of age a < d_b::
+    A ring of d_b + 1 slots indexed by age: after :meth:`read` has aged it,
+    age a is slot (pos + a) mod (d_b + 1), holding y of sample k − a and
+    whether it was received (aging moves ``pos`` back one slot and clears
+    the new age-0 slot: O(1), no data moves). A new frame of age τ <= d_b
+    goes into the slot of age τ (an older one is too late and dropped). The
+    value read is age d_b; when that sample was not received (lost, or
+    superseded at the newest-message receiver), it is interpolated on the
+    line from the value read last sample (sample k − d_b − 1) to the oldest
+    received newer sample, of age a < d_b::
 
         y = prev + (y_a − prev) / (d_b + 1 − a)
 
@@ -270,25 +272,39 @@ class MeasurementBuffer:
         zero = self.cast(0.0)
         self.y = [zero] * (self.delay + 1)
         self.have = [False] * (self.delay + 1)
+        self.pos = 0
+
+    def _slot(self, age: int) -> int:
+        i = self.pos + age
+        return i - (self.delay + 1) if i > self.delay else i
 
     def read(self, y, tau: int, store: bool, prev) -> tuple[object, bool]:
-        """Age the line, store the frame (when ``store`` and τ <= d_b), return (y of k − d_b, gap)."""
+        """Age the ring, store the frame (when ``store`` and τ <= d_b), return (y of k − d_b, gap)."""
         c, d = self.cast, self.delay
-        self.y = [c(0.0)] + self.y[:-1]
-        self.have = [False] + self.have[:-1]
+        self.pos = d if self.pos == 0 else self.pos - 1
+        self.y[self.pos] = c(0.0)
+        self.have[self.pos] = False
         if store and tau <= d:
-            self.y[tau] = y
-            self.have[tau] = True
-        if self.have[d]:
-            return self.y[d], False
+            i = self._slot(tau)
+            self.y[i] = y
+            self.have[i] = True
+        i = self._slot(d)
+        if self.have[i]:
+            return self.y[i], False
         for a in range(d - 1, -1, -1):
-            if self.have[a]:
-                return prev + (self.y[a] - prev) / c(d + 1 - a), True
+            i = self._slot(a)
+            if self.have[i]:
+                return prev + (self.y[i] - prev) / c(d + 1 - a), True
         return prev, True
 
 
 class BatchMeasurementBuffer:
-    """:class:`MeasurementBuffer` over arrays of runs: the same float64 operations per run."""
+    """:class:`MeasurementBuffer` over arrays of runs: the same float64 operations per run.
+
+    Kept as a delay line (lists shifted by one each sample) rather than a
+    ring: only the values read are compared with the scalar form, not the
+    layout.
+    """
 
     def __init__(self, delay: int, runs: int):
         self.delay, self.runs = int(delay), int(runs)

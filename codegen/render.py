@@ -67,7 +67,7 @@ _FILES = (
 _FUNCTIONS = ("_init", "_reset", "_step")
 _OBJECTS = ("_tables",)
 _STATIC = ("_real_max", "_mul", "_sub", "_add", "_div", "_is_finite", "_window_push", "_window_estimate",
-           "_buffer_read")
+           "_buffer_read", "_buffer_slot")
 _TYPES = ("_real_t", "_in_t", "_out_t", "_instance_t", "_row_t", "_tables_t")
 _MACROS = ("_H", "_TABLES_H", "_N_DELAYS", "_N_Y", "_N_DU", "_WINDOW", "_D_MIN", "_D_MAX",
            "_D_ROW0", "_SCHEDULED", "_TAU_EVERY_SAMPLE", "_STATUS_SATURATED",

@@ -292,7 +292,7 @@ def _state_dtype(real: str, n_y: int, n_du: int, window: int, buffered: bool = F
     if buffered:  # ``window`` is then N_BUF
         return np.dtype([("yh", f, (n_y,)), ("duh", f, (n_du,)), ("u_prev", f), ("r_prev", f),
                          ("yb", f, (window,)), ("row", "<u4"), ("status", "<u4"), ("yb_have", "u1", (window,)),
-                         ("seen", "u1")])
+                         ("yb_pos", "<u2"), ("seen", "u1")])
     return np.dtype([("yh", f, (n_y,)), ("duh", f, (n_du,)), ("u_prev", f), ("r_prev", f),
                      ("tau_sum", "<u4"), ("row", "<u4"), ("status", "<u4"), ("tau_ring", "<u2", (window,)),
                      ("tau_pos", "<u2"), ("tau_count", "<u2"), ("seen", "u1")])
@@ -537,7 +537,7 @@ def twin_outputs(twin, y, tau, new, r, *, u0: float = 0.0, y0: float = 0.0,
                 s["u_prev"], s["r_prev"] = twin.u_prev, twin.r_prev
                 s["row"], s["status"], s["seen"] = twin.row, twin.status, twin.seen
                 if buf is not None:
-                    s["yb"], s["yb_have"] = buf.y, buf.have
+                    s["yb"], s["yb_have"], s["yb_pos"] = buf.y, buf.have, buf.pos
                 else:
                     s["tau_sum"], s["tau_ring"] = w.total, w.ring
                     s["tau_pos"], s["tau_count"] = w.pos, w.count

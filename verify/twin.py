@@ -75,7 +75,7 @@ _TWIN_FIELDS = {
 }
 # The buffered method keeps the receive buffer instead of the delay window.
 _BUFFERED_FIELDS = {k: v for k, v in _TWIN_FIELDS.items() if not k.startswith("tau_")}
-_BUFFERED_FIELDS.update({"yb": "*t.buffer.y", "yb_have": "*t.buffer.have"})
+_BUFFERED_FIELDS.update({"yb": "*t.buffer.y", "yb_have": "*t.buffer.have", "yb_pos": "t.buffer.pos"})
 _OUT_FIELDS = {"u": "u", "delay": "t.active_delay", "row": "t.row", "status": "t.status"}
 
 

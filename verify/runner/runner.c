@@ -33,7 +33,7 @@
  *   A buffered-method build (-DGPC_BUFFERED=1) sets bit 1 of the response
  *   flags, WINDOW is then N_BUF and the state reads
  *           real yh[N_Y], real duh[N_DU], real u_prev, real r_prev,
- *           real yb[N_BUF], u32 row, u32 status, u8 yb_have[N_BUF], u8 seen
+ *           real yb[N_BUF], u32 row, u32 status, u8 yb_have[N_BUF], u16 yb_pos, u8 seen
  *
  * Exit status: 0 on success, 2 on a malformed stimulus, 3 on an I/O error.
  */
@@ -149,6 +149,7 @@ static size_t put_state(unsigned char *buf, size_t pos, const instance_t *inst)
         buf[pos] = inst->yb_have[i] ? 1u : 0u;
         pos += 1u;
     }
+    put_u16(buf, &pos, inst->yb_pos);
 #else
     put_u32(buf, &pos, inst->tau_sum);
     put_u32(buf, &pos, inst->row);
