@@ -70,6 +70,12 @@ def summary_table(rep: VerifyReport) -> str:
             out.append(f"golden  {name}: {v.golden_note}")
         if v.golden_written:
             out.append(f"golden  {name}: wrote {v.golden_written}")
+        for o in v.objects:
+            out.append(f"objects {name} {o.target}: " + ("ok (no data/bss, undefined only "
+                       f"{', '.join(o.undefined) or 'none'}, step stack {o.step_stack} B)" if o.ok
+                       else "; ".join(o.violations)))
+        for n in v.objects_notes:
+            out.append(f"objects {name}: {n}")
         for s in v.scenarios:
             if s.mismatch is not None:
                 out.append(f"MISMATCH {name} {s.scenario}: {s.mismatch.message()}")
@@ -189,6 +195,14 @@ def report_markdown(rep: VerifyReport) -> str:
                   + f"); instance struct {c['instance_bytes']} B."]
         elif v.cortex_m4_note:
             L += ["", f"Cortex-M4F: {v.cortex_m4_note}."]
+        if v.objects or v.objects_notes:
+            L += ["", "Object-code rules (no writable static data, undefined symbols only memset/memcpy, "
+                  "step stack bounded; verify/objects.py):", ""]
+            L += _md_table(("target", "writable data", "undefined", "step stack [B]", "verdict"),
+                           [(o.target, ", ".join(f"{k} {n} B" for k, n in o.writable.items()) or "none",
+                             ", ".join(o.undefined) or "none", str(o.step_stack),
+                             "ok" if o.ok else "; ".join(o.violations)) for o in v.objects])
+            L += [f"- {n}" for n in v.objects_notes]
         L.append("")
     L += ["## How the bounds are derived", "",
           "Per step: the matrix form is evaluated on the C's own history and the difference bounded by "
@@ -245,6 +259,10 @@ def report_json(rep: VerifyReport) -> str:
             "other_type": v.other_type, "golden": v.golden.to_dict() if v.golden else None,
             "golden_note": v.golden_note, "golden_written": v.golden_written,
             "cortex_m4": v.cortex_m4, "cortex_m4_note": v.cortex_m4_note,
+            "objects": [{"target": o.target, "writable": o.writable, "undefined": list(o.undefined),
+                         "step_stack": o.step_stack, "violations": list(o.violations), "ok": o.ok}
+                        for o in v.objects],
+            "objects_notes": v.objects_notes,
             "scenarios": [_scenario_dict(s) for s in v.scenarios],
         } for v in rep.variants],
     }

@@ -89,11 +89,14 @@ class VariantResult:
     other_type: str = ""
     cortex_m4: dict | None = None
     cortex_m4_note: str = ""
+    objects: list = field(default_factory=list)   # verify.objects.ObjectReport per target
+    objects_notes: list[str] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
         return (not self.problems and all(s.ok for s in self.scenarios)
-                and (self.golden is None or self.golden.ok))
+                and (self.golden is None or self.golden.ok) and all(o.ok for o in self.objects)
+                and not any(n.startswith("failed") for n in self.objects_notes))
 
 
 @dataclass
@@ -282,6 +285,7 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
             elif not vr.golden_note:
                 vr.golden_note = f"no golden vectors ({path.name}); write them with codegen verify --update-golden"
         vr.cortex_m4, vr.cortex_m4_note = _cortex_m4(c_dir, v, arm)
+        vr.objects, vr.objects_notes = _object_rules(c_dir, v, arm)
     return VerifyReport(str(cfg.source), str(c_dir), plant.kind, results, arm_text,
                         time.perf_counter() - t_start, notes)
 
@@ -324,6 +328,26 @@ def _regress(cfg, md, tab, sc, plant, run, v, ob, res: ScenarioResult, links, u0
     c32, c64 = (here, there) if v.numeric_type == "float32" else (there, here)
     res.closed_loops = [rg.closed_loop(cfg, md, tab, sc, plant.kind, c32, c64),
                         rg.closed_loop(cfg, md, tab, sc, plant.kind, c64, design)]
+
+
+def _object_rules(c_dir: Path, v: CVariant, arm_mode: str) -> tuple[list, list[str]]:
+    """verify.objects on the host, and on the Cortex-M4F when ARM checks are on (required: must run)."""
+    from . import objects
+
+    reports, notes = [], []
+    for target in ("host", "cortex-m4f"):
+        if target != "host" and arm_mode == "off":
+            notes.append(f"{target}: off (--arm off)")
+            continue
+        try:
+            reports.append(objects.check_objects(c_dir, v.prefix, target))
+        except CBuildError as exc:
+            missing = "not installed" in str(exc)
+            if missing and target != "host" and arm_mode == "auto":
+                notes.append(f"{target}: skipped: {_one_line(exc)}")
+            else:
+                notes.append(f"failed: {target}: {_one_line(exc)}")
+    return reports, notes
 
 
 def _cortex_m4(c_dir: Path, v: CVariant, arm_mode: str) -> tuple[dict | None, str]:
