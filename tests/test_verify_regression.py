@@ -312,7 +312,7 @@ def test_the_regression_passes_with_a_t_filter_and_fails_on_a_perturbed_table(tm
     good.mkdir()
     for name, text in files.items():
         (good / name).write_text(text)
-    rep = verify_c_dir(cfg, good, arm="off", long_n=0, scale=0.3, golden=False, build_root=BUILD,
+    rep = verify_c_dir(cfg, good, arm="off", long_n=0, scale=0.3, golden=False, coverage=False, build_root=BUILD,
                        only=("step_up", "saturation", "delays_max", "faults"))
     assert rep.ok, summary_table(rep)
     (vr,) = rep.variants
@@ -355,7 +355,7 @@ def test_the_closed_loop_bounds_hold_with_a_t_filter(tmp_path, paper_t):
     d.mkdir()
     for name, text in render_files(paper_t, analyse=False).items():
         (d / name).write_text(text)
-    rep = verify_c_dir(paper_t, d, arm="off", long_n=0, golden=False, build_root=BUILD,
+    rep = verify_c_dir(paper_t, d, arm="off", long_n=0, golden=False, coverage=False, build_root=BUILD,
                        only=("delays_zero", "delays_max"))
     assert rep.ok, summary_table(rep)
     for s in rep.variants[0].scenarios:

@@ -70,6 +70,17 @@ def summary_table(rep: VerifyReport) -> str:
             out.append(f"golden  {name}: {v.golden_note}")
         if v.golden_written:
             out.append(f"golden  {name}: wrote {v.golden_written}")
+        if v.coverage is not None:
+            c = v.coverage
+            n_paths = len(v.paths_seen) + len(v.paths_missed)
+            out.append(f"coverage {name}: rows {len(c.rows_selected)}/{c.rows_total}, coefficients "
+                       f"{c.coefficients_total - len(c.unobserved)}/{c.coefficients_total} observable, "
+                       f"paths {len(v.paths_seen)}/{n_paths}; {len(v.directed)} directed vectors"
+                       + ("" if v.coverage_ok else " — UNCOVERED: " + "; ".join(
+                           [*c.unselected, *(f"{u} not observable" for u in c.unobserved), *v.paths_missed])))
+        for dname, _, m in v.directed:
+            if m is not None:
+                out.append(f"MISMATCH {name} directed {dname}: {m.message()}")
         for o in v.objects:
             out.append(f"objects {name} {o.target}: " + ("ok (no data/bss, undefined only "
                        f"{', '.join(o.undefined) or 'none'}, step stack {o.step_stack} B)" if o.ok
@@ -195,6 +206,17 @@ def report_markdown(rep: VerifyReport) -> str:
                   + f"); instance struct {c['instance_bytes']} B."]
         elif v.cortex_m4_note:
             L += ["", f"Cortex-M4F: {v.cortex_m4_note}."]
+        if v.coverage is not None:
+            c = v.coverage
+            L += ["", f"Coverage (verify/coverage.py; closed-loop scenarios plus {len(v.directed)} directed "
+                  "open-loop vectors, each also compared bit for bit): rows selected "
+                  f"{len(c.rows_selected)}/{c.rows_total} ({c.rows_pct:.0f} %), nonzero coefficients observable "
+                  f"(a one-ulp change changes a compared bit) {c.coefficients_total - len(c.unobserved)}/"
+                  f"{c.coefficients_total} ({c.coefficients_pct:.1f} %), status and path coverage "
+                  f"{len(v.paths_seen)}/{len(v.paths_seen) + len(v.paths_missed)}."]
+            for item in [*c.unselected, *(f"{u}: not observable" for u in c.unobserved),
+                         *(f"{p}: not seen" for p in v.paths_missed)]:
+                L.append(f"- **uncovered**: {item}")
         if v.objects or v.objects_notes:
             L += ["", "Object-code rules (no writable static data, undefined symbols only memset/memcpy, "
                   "step stack bounded; verify/objects.py):", ""]
@@ -263,6 +285,12 @@ def report_json(rep: VerifyReport) -> str:
                          "step_stack": o.step_stack, "violations": list(o.violations), "ok": o.ok}
                         for o in v.objects],
             "objects_notes": v.objects_notes,
+            "coverage": None if v.coverage is None else {
+                "rows_total": v.coverage.rows_total, "rows_selected": list(v.coverage.rows_selected),
+                "coefficients_total": v.coverage.coefficients_total, "unobserved": list(v.coverage.unobserved),
+                "unselected": list(v.coverage.unselected), "paths_seen": list(v.paths_seen),
+                "paths_missed": list(v.paths_missed), "directed_vectors": len(v.directed),
+                "directed_mismatches": [m.to_dict() for _, _, m in v.directed if m is not None]},
             "scenarios": [_scenario_dict(s) for s in v.scenarios],
         } for v in rep.variants],
     }

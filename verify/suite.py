@@ -91,12 +91,21 @@ class VariantResult:
     cortex_m4_note: str = ""
     objects: list = field(default_factory=list)   # verify.objects.ObjectReport per target
     objects_notes: list[str] = field(default_factory=list)
+    coverage: object = None                        # verify.coverage.TableCoverage
+    paths_missed: tuple[str, ...] = ()
+    paths_seen: tuple[str, ...] = ()
+    directed: list = field(default_factory=list)   # (name, samples, Mismatch or None) of the open-loop vectors
+
+    @property
+    def coverage_ok(self) -> bool:
+        return self.coverage is None or (self.coverage.complete and not self.paths_missed)
 
     @property
     def ok(self) -> bool:
         return (not self.problems and all(s.ok for s in self.scenarios)
                 and (self.golden is None or self.golden.ok) and all(o.ok for o in self.objects)
-                and not any(n.startswith("failed") for n in self.objects_notes))
+                and not any(n.startswith("failed") for n in self.objects_notes)
+                and self.coverage_ok and all(m is None for _, _, m in self.directed))
 
 
 @dataclass
@@ -169,6 +178,7 @@ def _sil_as_loop(run, sc: Scenario) -> LoopRun:
 def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: int = LONG_RUN,
                  scale: float = 1.0, only: tuple[str, ...] | None = None, regression: bool = True,
                  golden: bool = True, update_golden: bool = False, golden_dir: Path | str = GOLDEN_DIR,
+                 coverage: bool = True,
                  build_root: Path | str = DEFAULT_BUILD_ROOT,
                  progress: Callable[[str], None] | None = None) -> VerifyReport:
     """Verify the generated C in ``c_dir`` against the design of ``cfg``.
@@ -190,6 +200,9 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
         Shorten the scenarios / keep only some (tests).
     regression, golden : bool
         Run the design regression / the golden-vector replay.
+    coverage : bool
+        Run the directed vectors and measure table, coefficient and path
+        coverage (:mod:`verify.coverage`); below 100 % fails.
     update_golden : bool
         Write the golden vectors of every fully bit-exact variant into
         ``golden_dir`` (they are then compared as well).
@@ -269,6 +282,8 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
                 _regress(cfg, md, tab, sc, plant, run, v, ob, res, links[sc.name], u0, y0, a)
             if progress:
                 progress(f"{v.prefix} {sc.name}: {run.n} samples, bit-exact, {res.checked_on}")
+        if coverage and vr.scenarios and all(x.bit_exact for x in vr.scenarios):
+            _coverage(vr, b, twin, md, cfg, runs)
         if golden:
             path = golden_path(cfg.source, v.prefix, golden_dir)
             full = all(s.bit_exact for s in vr.scenarios)
@@ -328,6 +343,36 @@ def _regress(cfg, md, tab, sc, plant, run, v, ob, res: ScenarioResult, links, u0
     c32, c64 = (here, there) if v.numeric_type == "float32" else (there, here)
     res.closed_loops = [rg.closed_loop(cfg, md, tab, sc, plant.kind, c32, c64),
                         rg.closed_loop(cfg, md, tab, sc, plant.kind, c64, design)]
+
+
+def _coverage(vr: VariantResult, b, twin, md, cfg: Config, runs: dict) -> None:
+    """Directed and coverage-guided open-loop vectors on the C and the twin, then table and path coverage."""
+    from . import coverage as cv
+
+    a = cfg.actuator
+    recs = [cv.Recorded(name, r.outputs, r.states, r.init_state) for name, r in runs.items()]
+
+    def record(name, u0, y0, seq):
+        m, rec = cv.record_open_loop(b, twin, seq, u0, y0, name)
+        vr.directed.append((name, len(seq), m))
+        return rec
+
+    scale = abs(cfg.compare.step) or 1e-3
+    for name, u0, y0, seq in cv.directed_vectors(twin, cfg.model.u0, cfg.model.y0, scale):
+        recs.append(record(name, u0, y0, seq))
+    if any(m is not None for _, _, m in vr.directed):
+        return
+    n_fixed = len(vr.directed)
+    kept = cv.search_vectors(twin, md.table, vr.variant.numeric_type, a.u_min, a.u_max, cfg.model.y0, scale,
+                             recs, lambda name, u0, y0, seq: cv.record_open_loop(b, twin, seq, u0, y0, name)[1])
+    # Keep only the search's vectors that added coverage, each run (and compared) once more for the record.
+    del vr.directed[n_fixed:]
+    for name, u0, y0, seq in kept:
+        recs.append(record(name, u0, y0, seq))
+    vr.coverage = cv.table_coverage(md.table, vr.variant.numeric_type, a.u_min, a.u_max, recs)
+    vr.paths_seen, vr.paths_missed = cv.status_coverage(
+        recs, scheduled=md.scheduled, buffered=md.buffer_delay is not None, u_min=a.u_min, u_max=a.u_max,
+        numeric_type=vr.variant.numeric_type, window=cfg.gpc.schedule_window)
 
 
 def _object_rules(c_dir: Path, v: CVariant, arm_mode: str) -> tuple[list, list[str]]:
