@@ -8,8 +8,10 @@ target's flags, ``-fstack-usage``) and read back with the target's binutils:
   and ``.data.*``/``.bss.*`` forms) of the controller's objects are empty,
   so the code is reentrant and holds no state outside the instance struct;
 - **no undefined symbols** but :data:`ALLOWED_UNDEFINED` (``memset`` and
-  ``memcpy``, which a compiler may emit for struct copies): no libm, no
-  stdio, no heap;
+  ``memcpy``, which a compiler may emit for struct copies) and the ARM EABI
+  run-time helpers ``__aeabi_*`` of the compiler's own library (libgcc: the
+  soft-float double arithmetic of a float64 build on a single-precision
+  FPU): no libm, no stdio, no heap;
 - **the step's stack** (``-fstack-usage`` of ``<prefix>_step``, static) is
   at most :data:`STEP_STACK_LIMIT` bytes.
 
@@ -32,6 +34,7 @@ __all__ = ["ALLOWED_UNDEFINED", "STEP_STACK_LIMIT", "TARGETS", "ObjectTarget", "
 
 ALLOWED_UNDEFINED = frozenset({"memset", "memcpy"})
 STEP_STACK_LIMIT = 256  # bytes; the shipped variants use 0-64 (README)
+_RUNTIME_HELPER = re.compile(r"__aeabi_[a-z0-9]+\Z")
 _WRITABLE = re.compile(r"^\.(s?data|s?bss|tbss|tdata)(\..*)?$")
 
 
@@ -128,10 +131,10 @@ def check_objects(c_dir: Path | str, prefix: str, target: str = "host") -> Objec
     undefined -= defined  # the two objects link with each other (the table)
     violations = [f"{target}: writable static data {sec} of {n} bytes (the C must keep all state in the instance)"
                   for sec, n in sorted(writable.items())]
-    extra = sorted(undefined - ALLOWED_UNDEFINED)
+    extra = sorted(n for n in undefined - ALLOWED_UNDEFINED if not _RUNTIME_HELPER.match(n))
     if extra:
         violations.append(f"{target}: undefined symbols {', '.join(extra)} (allowed: "
-                          f"{', '.join(sorted(ALLOWED_UNDEFINED))})")
+                          f"{', '.join(sorted(ALLOWED_UNDEFINED))} and the __aeabi_* run-time helpers)")
     if stack is None:
         violations.append(f"{target}: no stack usage reported for {prefix}_step")
     elif stack > STEP_STACK_LIMIT:

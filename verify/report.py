@@ -81,6 +81,15 @@ def summary_table(rep: VerifyReport) -> str:
         for dname, _, m in v.directed:
             if m is not None:
                 out.append(f"MISMATCH {name} directed {dname}: {m.message()}")
+        if v.pil is not None:
+            for t in v.pil.targets:
+                res = (f"failed: {t.error}" if t.error else f"MISMATCH: {t.mismatch}" if t.mismatch else "bit-exact")
+                sz = t.sizes
+                extra = "" if sz is None else f", data {sz.data} B, bss {sz.bss} B"
+                ins = "" if t.instructions is None else f", {t.instructions[1]:.0f} instructions per step (mean)"
+                out.append(f"pil     {name} {t.target} ({t.machine}): {res}{extra}{ins}")
+        if v.pil_note:
+            out.append(f"pil     {name}: {v.pil_note}")
         for o in v.objects:
             out.append(f"objects {name} {o.target}: " + ("ok (no data/bss, undefined only "
                        f"{', '.join(o.undefined) or 'none'}, step stack {o.step_stack} B)" if o.ok
@@ -217,6 +226,10 @@ def report_markdown(rep: VerifyReport) -> str:
             for item in [*c.unselected, *(f"{u}: not observable" for u in c.unobserved),
                          *(f"{p}: not seen" for p in v.paths_missed)]:
                 L.append(f"- **uncovered**: {item}")
+        if v.pil is not None:
+            L += ["", v.pil.format().rstrip("\n"), "", f"PIL vectors: {v.pil_note}."]
+        elif v.pil_note:
+            L += ["", f"Processor-in-the-loop (Cortex-M): {v.pil_note}."]
         if v.objects or v.objects_notes:
             L += ["", "Object-code rules (no writable static data, undefined symbols only memset/memcpy, "
                   "step stack bounded; verify/objects.py):", ""]
@@ -285,6 +298,7 @@ def report_json(rep: VerifyReport) -> str:
                          "step_stack": o.step_stack, "violations": list(o.violations), "ok": o.ok}
                         for o in v.objects],
             "objects_notes": v.objects_notes,
+            "pil": None if v.pil is None else v.pil.as_dict(), "pil_note": v.pil_note,
             "coverage": None if v.coverage is None else {
                 "rows_total": v.coverage.rows_total, "rows_selected": list(v.coverage.rows_selected),
                 "coefficients_total": v.coverage.coefficients_total, "unobserved": list(v.coverage.unobserved),

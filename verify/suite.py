@@ -95,6 +95,8 @@ class VariantResult:
     paths_missed: tuple[str, ...] = ()
     paths_seen: tuple[str, ...] = ()
     directed: list = field(default_factory=list)   # (name, samples, Mismatch or None) of the open-loop vectors
+    pil: object = None                             # verify.pil.PilReport (bare-metal Cortex-M under qemu-system)
+    pil_note: str = ""
 
     @property
     def coverage_ok(self) -> bool:
@@ -105,7 +107,16 @@ class VariantResult:
         return (not self.problems and all(s.ok for s in self.scenarios)
                 and (self.golden is None or self.golden.ok) and all(o.ok for o in self.objects)
                 and not any(n.startswith("failed") for n in self.objects_notes)
-                and self.coverage_ok and all(m is None for _, _, m in self.directed))
+                and self.coverage_ok and all(m is None for _, _, m in self.directed)
+                and self.pil_ok)
+
+    @property
+    def pil_ok(self) -> bool:
+        """Bit-exact on every Cortex-M target, with no writable static data in its objects."""
+        if self.pil_note.startswith("failed"):
+            return False
+        return self.pil is None or (self.pil.ok and all(
+            t.sizes is None or (t.sizes.data == 0 and t.sizes.bss == 0) for t in self.pil.targets))
 
 
 @dataclass
@@ -301,6 +312,7 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
                 vr.golden_note = f"no golden vectors ({path.name}); write them with codegen verify --update-golden"
         vr.cortex_m4, vr.cortex_m4_note = _cortex_m4(c_dir, v, arm)
         vr.objects, vr.objects_notes = _object_rules(c_dir, v, arm)
+        vr.pil, vr.pil_note = _pil(c_dir, v, cfg, runs, arm)
     return VerifyReport(str(cfg.source), str(c_dir), plant.kind, results, arm_text,
                         time.perf_counter() - t_start, notes)
 
@@ -373,6 +385,33 @@ def _coverage(vr: VariantResult, b, twin, md, cfg: Config, runs: dict) -> None:
     vr.paths_seen, vr.paths_missed = cv.status_coverage(
         recs, scheduled=md.scheduled, buffered=md.buffer_delay is not None, u_min=a.u_min, u_max=a.u_max,
         numeric_type=vr.variant.numeric_type, window=cfg.gpc.schedule_window)
+
+
+_PIL_SAMPLES = 3000  # per target: one scenario's recorded inputs (the broadest one that ran bit-exact)
+_PIL_ORDER = ("prbs", "faults", "saturation", "loss_30", "step_up")
+
+
+def _pil(c_dir: Path, v: CVariant, cfg: Config, runs: dict, arm_mode: str):
+    """The recorded inputs of one scenario on the four Cortex-M machines under qemu-system-arm (verify.pil)."""
+    if arm_mode == "off":
+        return None, "off (--arm off)"
+    name = next((n for n in _PIL_ORDER if n in runs), next(iter(runs), None))
+    if name is None:
+        return None, "not run (no bit-exact scenario)"
+    from . import pil
+    from .arm import ToolNotFoundError
+
+    run = runs[name]
+    k = min(_PIL_SAMPLES, run.n)
+    vectors = {"y": run.y_in[:k], "tau": run.tau[:k], "new": run.new[:k], "r": run.r_in[:k]}
+    try:
+        rep = pil.pil_report(c_dir, v.prefix, v.numeric_type, vectors=vectors,
+                             twin=make_twin(cfg, v.method, v.numeric_type), u0=cfg.model.u0, y0=cfg.model.y0)
+    except ToolNotFoundError as exc:
+        if arm_mode == "auto":
+            return None, f"skipped: {_one_line(exc)}"
+        return None, f"failed: {_one_line(exc)}"
+    return rep, f"scenario {name}, {k} samples"
 
 
 def _object_rules(c_dir: Path, v: CVariant, arm_mode: str) -> tuple[list, list[str]]:
