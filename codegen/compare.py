@@ -289,7 +289,8 @@ class _BatchGpc:
         for i in range(1, c.n_du + 1):
             acc = acc - R[i] * self.duh[i - 1]
         u = self.u_prev + acc
-        u = np.where(u > c.u_max, c.u_max, np.where(u < c.u_min, c.u_min, u))
+        # As the scalar law: above u_max clamps high, anything not >= u_min (NaN too) to u_min.
+        u = np.where(u > c.u_max, c.u_max, np.where(u >= c.u_min, u, c.u_min))
         if c.n_du:
             self.duh = [u - self.u_prev] + self.duh[:-1]
         self.u_prev = u

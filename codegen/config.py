@@ -509,6 +509,11 @@ def parse_config(data: dict, source: str = "<config>") -> Config:
     except NetworkError as exc:
         raise ConfigError(str(exc)) from None
     cfg = dataclasses.replace(cfg, network=net)
+    if cfg.gpc.buffer_delay == -1:
+        sc_hi = max(net.trace_sc) if net.distribution == "trace" else net.sc_delay[1]
+        if sc_hi > 1000:
+            raise _fail(where, "network.sc_delay", f"the buffered method's automatic d_b = {sc_hi} (the "
+                        f"sensor delay bound) exceeds 1000 samples; set gpc.buffer_delay")
     if "can" in data:
         from .can import CanError, parse_can_table
 
@@ -639,11 +644,21 @@ def _check_ranges(cfg: Config, where: str) -> None:
              f"{name!r} is not a numeric Table 1 parameter")
     need(len(set(sp.parameters)) == len(sp.parameters), "compare.spread.parameters", "names a parameter twice")
     need(len(sp.parameters) <= 8, "compare.spread.parameters", f"at most 8 (2^n corners; got {len(sp.parameters)})")
-    need(0 <= sp.percent < 100, "compare.spread.percent", f"must be in [0, 100) (got {sp.percent!r})")
+    need(0 <= sp.percent <= 50, "compare.spread.percent",
+         f"must be in [0, 50]: larger spreads bring parameters such as k_b near 0, where the model's "
+         f"equations are singular (got {sp.percent!r})")
+    for name in sp.parameters:
+        need(name not in _NO_EFFECT, "compare.spread.parameters",
+             f"{name!r} does not enter the simulated plant (spread the quantities it is derived from)")
+    no_plants = not sp.parameters or not (sp.one_at_a_time or sp.corners)
+    rq0 = cfg.requirements
+    need(not no_plants or (math.isinf(rq0.robust_overshoot_max_pct) and math.isinf(rq0.robust_settling_max)),
+         "compare.spread.parameters",
+         "no spread plants, but requirements.robust_* are checked; name parameters or set those bounds to inf")
     need(1 <= sp.runs <= 100_000, "compare.spread.runs", f"must be in 1..100000 (got {sp.runs})")
     tu = cfg.tune
     for key, lo, hi, integer in (("hc", 1, 1000, True), ("hp_after_delay", 1, 10_000, True), ("lam", 0, 1e12, False),
-                                 ("t_root", 0, 0.999, False), ("t_order", 0, 20, True),
+                                 ("t_root", 0, 0.999, False), ("t_order", 0, 6, True),
                                  ("buffer_delay", -1, 1000, True), ("design_delay_offset", 0, 1000, True)):
         name = _TOML_NAMES.get(key, key)
         for v in getattr(tu, key):
@@ -679,6 +694,8 @@ def _check_ranges(cfg: Config, where: str) -> None:
     need(s.input != "csv" or s.csv != "", "simulate.csv", "must name a file when simulate.input = \"csv\"")
 
 
+# Listed in Table 1 but not read by the simulator (the ω are derived, the area gradient is inside K_q).
+_NO_EFFECT = frozenset({"omega_1", "omega_2", "omega_3", "w"})
 _SPREAD_PARAMETERS = frozenset(
     f.name for f in dataclasses.fields(PlantParams) if f.type in ("float", float))
 
@@ -686,8 +703,10 @@ _SPREAD_PARAMETERS = frozenset(
 def _check_t_filter(t: tuple[float, ...], where: str) -> None:
     if t[0] != 1.0:
         raise _fail(where, "gpc.t_filter", f"must be monic: t_filter[0] = 1 (got {list(t)!r})")
-    if len(t) > 21:
-        raise _fail(where, "gpc.t_filter", f"at most 20 roots (got {len(t) - 1})")
+    if len(t) > 7:
+        # numpy's roots of a high-order repeated root are off by far more than round-off (order 20
+        # at 0.9 reads as 1.2), so the stability checks could not be trusted beyond this.
+        raise _fail(where, "gpc.t_filter", f"at most 6 roots (got {len(t) - 1})")
     if len(t) > 1:
         import numpy as np
 

@@ -9,7 +9,7 @@ import numpy as np
 
 from .config import Config
 from .controllers import GpcController, RstTable, round_half_up_ratio
-from .gpc import DelayDesign, design_delay, design_table
+from .gpc import DelayDesign, DesignError, design_delay, design_table
 
 __all__ = ["METHODS", "PAPER_METHODS", "MethodDesign", "average_delay", "b_tilde", "buffer_settings",
            "design_method", "design_methods", "gpc_controller"]
@@ -61,8 +61,8 @@ def buffer_settings(cfg: Config) -> tuple[int, int]:
 
     d_b defaults to the network's sensor→controller delay bound, so every
     frame that is not lost has arrived when its sample is read; d defaults
-    to d_b plus half the controller→actuator range (a half rounded up), the
-    middle of the round trips the loop then sees.
+    to d_b plus the middle of the controller→actuator range ((lo + hi)/2, a
+    half rounded up): the middle of the round trips the loop then sees.
     """
     g, net = cfg.gpc, cfg.network
     if net is None:
@@ -104,6 +104,8 @@ def design_method(cfg: Config, method: str, check: bool = True, analyse: bool = 
         return MethodDesign(method, m.B, lam, rows)
     if method == "buffered":
         d_b, d = buffer_settings(cfg)
+        if d_b > 1000:
+            raise DesignError(f"{cfg.source}: gpc.buffer_delay: d_b = {d_b} exceeds 1000 samples")
         return MethodDesign(method, m.B, lam, (design_delay(m.A, m.B, d, **common),), buffer_delay=d_b)
     raise ValueError(f"unknown method {method!r} (expected one of {', '.join(METHODS)})")
 

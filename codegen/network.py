@@ -255,7 +255,9 @@ class MeasurementBuffer:
 
         y = prev + (y_a − prev) / (d_b + 1 − a)
 
-    or held (y = prev) when no newer sample is there either. Interpolation
+    or held (y = prev) when no newer sample is there either, or when that
+    value overflows (finite inputs of opposite signs near the type's
+    maximum), so the state stays finite. Interpolation
     and not hold: a newest-message receiver supersedes about half the
     frames under the default jitter, and holding them would put a
     staircase on the signal the RST law differentiates. The operations are
@@ -266,6 +268,7 @@ class MeasurementBuffer:
         if not 0 <= delay <= 1000:
             raise ValueError(f"buffer delay must be in 0..1000 (got {delay})")
         self.delay, self.cast = int(delay), cast
+        self._max = cast(np.finfo(np.float32 if cast is np.float32 else np.float64).max)
         self.reset()
 
     def reset(self) -> None:
@@ -294,8 +297,13 @@ class MeasurementBuffer:
         for a in range(d - 1, -1, -1):
             i = self._slot(a)
             if self.have[i]:
-                return prev + (self.y[i] - prev) / c(d + 1 - a), True
+                v = prev + (self.y[i] - prev) / c(d + 1 - a)
+                # Finite inputs of opposite signs near the type's maximum overflow: hold then.
+                return (v if -self._max <= v <= self._max else prev), True
         return prev, True
+
+
+_F64_MAX = float(np.finfo(np.float64).max)
 
 
 class BatchMeasurementBuffer:
@@ -333,6 +341,9 @@ class BatchMeasurementBuffer:
                 break
             m = pending & self.have[a]
             if m.any():
-                out = np.where(m, prev + (self.y[a] - prev) / float(d + 1 - a), out)
+                with np.errstate(over="ignore", invalid="ignore"):
+                    v = prev + (self.y[a] - prev) / float(d + 1 - a)
+                v = np.where(np.abs(v) <= _F64_MAX, v, prev)  # overflow: hold, as the scalar form
+                out = np.where(m, v, out)
                 pending &= ~m
         return out, gap

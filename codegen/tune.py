@@ -156,7 +156,9 @@ def _worst_settling(val, name: str) -> float:
 
 
 def _excess(value: float, bound: float) -> float:
-    """Relative excess over an upper bound, capped; an undefined value counts as unstable."""
+    """Relative excess over an upper bound, capped; an undefined value counts as unstable; inf is not checked."""
+    if math.isinf(bound):
+        return 0.0
     if not math.isfinite(value):
         return _UNSTABLE
     if value <= bound:
@@ -251,6 +253,8 @@ def tune(cfg: Config, design: Config, *, progress: Callable[[str, int, int], Non
     from .campaign.feasibility import limit_responses
 
     spec = cfg.requirements
+    # The validation runs cfg's network; the buffered settings (d_b = the τ_sc bound) must follow it.
+    design = dataclasses.replace(design, network=cfg.network)
     limits = limit_responses(cfg, design)
     base_bd, _ = buffer_settings(dataclasses.replace(design, gpc=dataclasses.replace(design.gpc, buffer_delay=-1)))
     first, around = _grid(cfg, base_bd)
@@ -312,8 +316,9 @@ def tune(cfg: Config, design: Config, *, progress: Callable[[str, int, int], Non
 def tuned_config_text(res: TuneResult, cfg: Config, design: Config) -> str:
     """TOML of the winner with a header saying how it was found."""
     b = res.best
-    verdict = "meets every requirement" if b.failed == 0 else \
-        f"misses {b.failed}: {', '.join(b.failed_names)}"
+    verdict = ("meets every requirement" if not b.failed_names else
+               f"misses {len(b.failed_names)} requirement(s) of the verdict: {', '.join(b.failed_names)}")
+    verdict += f" ({b.failed} scenario constraints violated)"
     header = (
         f"Tuned by codegen tune from {design.source} against the [requirements] of {cfg.source}:\n"
         f"buffered method, {b.candidate.text()}.\n"

@@ -96,3 +96,10 @@ def test_cli_writes_the_tuned_config_atomically(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("codegen: error: ") and "tune.t_root" in err[-1]
     assert out.read_bytes() == before
+
+
+def test_a_bound_of_inf_is_not_checked_by_the_search():
+    from codegen.tune import _excess
+
+    assert _excess(float("nan"), float("inf")) == 0.0 and _excess(5.0, float("inf")) == 0.0
+    assert _excess(float("nan"), 1.0) == 100.0 and _excess(2.0, 1.0) == 1.0 and _excess(0.5, 1.0) == 0.0

@@ -115,7 +115,7 @@ def test_validation_scenarios():
 
 def test_error_time_after_the_end_of_a_scenario_is_an_error():
     check_validation(tiny())
-    with pytest.raises(CompareError, match=r"^requirements.error_time: 0.04 s .* scenario ramp_0.01"):
+    with pytest.raises(CompareError, match=r"requirements.error_time: 0.04 s .* scenario ramp_0.01"):
         check_validation(tiny(error_time=0.04))  # the ramp completes at 16 ms of 50
     check_validation(tiny(error_time=math.inf))  # not checked: nothing to fit
     with pytest.raises(CompareError, match="sampling.T"):

@@ -235,6 +235,11 @@ def directed_vectors(twin: GpcController, u0: float, y0: float, y_scale: float, 
     seq += [(y0, 2 * d_top + 3, True, y0)] * (2 * n)   # beyond the table: clamped high (and past a buffer)
     seq += [(y0, 0, True, y0)] * (2 * n)               # the smallest delay: clamped low when d_min > 0
     seq += [(y0, 1, False, y0)] * n                    # nothing new
+    # Finite values of opposite signs near the type's maximum, with gaps between them: the buffered
+    # receiver's interpolation overflows there and must hold (the state stays finite).
+    top = float(np.finfo(np.float32 if twin.dtype is np.float32 else np.float64).max) * 0.9
+    for k in range(4 * n):
+        seq.append(((-top if (k // 3) % 2 == 0 else top), 0, k % 3 == 0, y0))
     out.append(("statuses", u0, y0, seq))
     return out
 

@@ -100,7 +100,7 @@ def spread_plants(params: PlantParams, spec: SpreadSpec) -> list[tuple[str, Plan
             raise SpreadError(f"compare.spread.parameters: {name!r} is not a numeric Table 1 parameter")
         if name in NO_EFFECT:
             raise SpreadError(f"compare.spread.parameters: {name!r} does not enter the simulated plant "
-                              f"(its volumes are fixed; spread V_C, V_D, V_t or beta_e instead)")
+                              f"(spread the quantities it is derived from instead)")
     base = spread_base(params)
     p = spec.percent / 100.0
     factor = {-1: 1.0 - p, +1: 1.0 + p}

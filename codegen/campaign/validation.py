@@ -158,7 +158,8 @@ def check_validation(cfg: Config, design: Config | None = None) -> None:
         for (a, b, _), at in zip(geo.segments, geo.change_at):
             if n_err is not None and at + n_err >= b:
                 raise CompareError(
-                    f"requirements.error_time: {cfg.requirements.error_time!r} s after the setpoint change "
+                    f"{cfg.source}: requirements.error_time: {cfg.requirements.error_time!r} s after the "
+                    f"setpoint change "
                     f"falls after the end of scenario {vs.name} (compare.scenario_duration = "
                     f"{cfg.compare.scenario_duration!r} s)")
     if design is not None:
