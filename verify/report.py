@@ -58,6 +58,8 @@ def summary_table(rep: VerifyReport) -> str:
     out += [fmt.format(*r) for r in lines]
     for v in rep.variants:
         name = _variant_name(v)
+        if v.fault is not None:
+            out.append(f"FAULT   {name}: {v.fault.message()}")
         if v.problems:
             out.append(f"INTERFACE {name}: " + "; ".join(v.problems)
                        + f" (was {rep.c_dir} built from another config? codegen build --config ... --out {rep.c_dir})")
@@ -81,6 +83,17 @@ def summary_table(rep: VerifyReport) -> str:
         for dname, _, m in v.directed:
             if m is not None:
                 out.append(f"MISMATCH {name} directed {dname}: {m.message()}")
+        if v.structural is not None:
+            st = v.structural
+            mcdc = "" if st.mcdc_pct is None else f", MC/DC {st.mcdc_shown}/{st.mcdc_conditions} conditions"
+            out.append(f"struct  {name}: statements {st.lines_covered}/{st.lines_total}, branches "
+                       f"{st.branches_covered}/{st.branches_total}{mcdc}"
+                       + ("" if v.structural_ok else " — UNCOVERED: " + "; ".join(
+                           [*(f"{u.where}" for u in st.uncovered_lines),
+                            *(f"{u.where} branch {u.branch}" for u in st.uncovered_branches),
+                            *(str(c) for c in st.uncovered_conditions)] or [st.disagreement or "see report"])))
+        if v.structural_note and (v.structural is None or v.structural_note.startswith(("failed", "skipped"))):
+            out.append(f"struct  {name}: {v.structural_note}")
         if v.pil is not None:
             for t in v.pil.targets:
                 res = (f"failed: {t.error}" if t.error else f"MISMATCH: {t.mismatch}" if t.mismatch else "bit-exact")
@@ -167,6 +180,8 @@ def report_markdown(rep: VerifyReport) -> str:
             L += ["", "Interface problems (no scenario was run):", ""] + [f"- {p}" for p in v.problems]
             L.append("")
             continue
+        if v.fault is not None:
+            L += ["", f"**Fault** ({v.fault.kind}, the host checks run in a child process): {v.fault.message()}."]
         mism = [s for s in v.scenarios if s.mismatch is not None]
         for s in mism:
             m = s.mismatch
@@ -226,6 +241,10 @@ def report_markdown(rep: VerifyReport) -> str:
             for item in [*c.unselected, *(f"{u}: not observable" for u in c.unobserved),
                          *(f"{p}: not seen" for p in v.paths_missed)]:
                 L.append(f"- **uncovered**: {item}")
+        if v.structural is not None:
+            L += ["", v.structural.format().rstrip("\n")]
+        elif v.structural_note:
+            L += ["", f"Structural coverage: {v.structural_note}."]
         if v.pil is not None:
             L += ["", v.pil.format().rstrip("\n"), "", f"PIL vectors: {v.pil_note}."]
         elif v.pil_note:
@@ -291,6 +310,7 @@ def report_json(rep: VerifyReport) -> str:
         "variants": [{
             "prefix": v.variant.prefix, "method": v.variant.method, "numeric_type": v.variant.numeric_type,
             "provenance": v.variant.provenance, "interface_problems": v.problems, "ok": v.ok,
+            "fault": None if v.fault is None else v.fault.to_dict(),
             "other_type": v.other_type, "golden": v.golden.to_dict() if v.golden else None,
             "golden_note": v.golden_note, "golden_written": v.golden_written,
             "cortex_m4": v.cortex_m4, "cortex_m4_note": v.cortex_m4_note,
@@ -299,6 +319,8 @@ def report_json(rep: VerifyReport) -> str:
                         for o in v.objects],
             "objects_notes": v.objects_notes,
             "pil": None if v.pil is None else v.pil.as_dict(), "pil_note": v.pil_note,
+            "structural": None if v.structural is None else v.structural.as_dict(),
+            "structural_note": v.structural_note,
             "coverage": None if v.coverage is None else {
                 "rows_total": v.coverage.rows_total, "rows_selected": list(v.coverage.rows_selected),
                 "coefficients_total": v.coverage.coefficients_total, "unobserved": list(v.coverage.unobserved),

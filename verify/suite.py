@@ -11,10 +11,21 @@ comparison of float32 against float64 and of float64 against the design
 The C of the other real type is rendered from the config into the build
 folder for those comparisons only; everything that is verified is the C
 in the folder.
+
+Everything that executes C on the host runs in a child process, one per
+variant (:mod:`verify.isolation`): loading the cffi module, the scenarios
+with their regression, the directed and coverage vectors and the golden
+replay (:func:`_host_checks`). A crash, an abort or a hang of the C is a
+failed verification of that variant (:attr:`VariantResult.fault`, with the
+phase, the sample and its inputs); the other variants still run and the
+report is still written. The ARM and Cortex-M replays already run the C
+in processes of their own (qemu) and stay in the parent, with the
+object-code rules and the writing of golden vectors.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 import tempfile
 import time
@@ -30,7 +41,8 @@ from codegen.delays import design_method
 
 from . import regression as rg
 from .cbuild import DEFAULT_BUILD_ROOT, CBuildError, build_module
-from .golden import GOLDEN_DIR, GoldenResult, compare_golden, golden_path, golden_text
+from .golden import GOLDEN_DIR, GoldenResult, compare_golden, golden_path, golden_text, read_golden
+from .isolation import Fault, Probe, Timeout, run_isolated
 from .scenarios import LONG_RUN, Scenario, default_scenarios
 from .sil import CStepper, LoopRun, make_plant, prepare_links, run_loop, run_sil
 from .twin import (
@@ -43,7 +55,7 @@ from .twin import (
     make_twin,
 )
 
-__all__ = ["ARM_MODES", "ScenarioResult", "VariantResult", "VerifyReport", "verify_c_dir"]
+__all__ = ["ARM_MODES", "Timeout", "ScenarioResult", "VariantResult", "VerifyReport", "verify_c_dir"]
 
 ARM_MODES = ("auto", "require", "off")
 
@@ -95,8 +107,12 @@ class VariantResult:
     paths_missed: tuple[str, ...] = ()
     paths_seen: tuple[str, ...] = ()
     directed: list = field(default_factory=list)   # (name, samples, Mismatch or None) of the open-loop vectors
+    directed_seqs: list = field(default_factory=list)  # (name, u0, y0, [(y, tau, new, r), ...]) of those vectors
+    structural: object = None                      # verify.structural.StructuralReport
+    structural_note: str = ""
     pil: object = None                             # verify.pil.PilReport (bare-metal Cortex-M under qemu-system)
     pil_note: str = ""
+    fault: Fault | None = None                     # the host C crashed, aborted or hung (verify.isolation)
 
     @property
     def coverage_ok(self) -> bool:
@@ -104,11 +120,20 @@ class VariantResult:
 
     @property
     def ok(self) -> bool:
-        return (not self.problems and all(s.ok for s in self.scenarios)
+        return (not self.problems and self.fault is None and all(s.ok for s in self.scenarios)
                 and (self.golden is None or self.golden.ok) and all(o.ok for o in self.objects)
                 and not any(n.startswith("failed") for n in self.objects_notes)
                 and self.coverage_ok and all(m is None for _, _, m in self.directed)
-                and self.pil_ok)
+                and self.pil_ok and self.structural_ok)
+
+    @property
+    def structural_ok(self) -> bool:
+        """100 % statements, branches and MC/DC conditions over the vectors run (when measured)."""
+        if self.structural_note.startswith("failed"):
+            return False
+        st = self.structural
+        return st is None or (st.line_pct == 100.0 and st.branch_pct in (None, 100.0)
+                              and st.mcdc_pct in (None, 100.0) and st.disagreement is None)
 
     @property
     def pil_ok(self) -> bool:
@@ -191,6 +216,7 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
                  golden: bool = True, update_golden: bool = False, golden_dir: Path | str = GOLDEN_DIR,
                  coverage: bool = True,
                  build_root: Path | str = DEFAULT_BUILD_ROOT,
+                 timeout: Timeout | None = None,
                  progress: Callable[[str], None] | None = None) -> VerifyReport:
     """Verify the generated C in ``c_dir`` against the design of ``cfg``.
 
@@ -219,19 +245,26 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
         ``golden_dir`` (they are then compared as well).
     build_root : path
         Cache folder of the cffi builds.
+    timeout : Timeout, optional
+        Time allowed to each phase of the host checks (a scenario, a vector,
+        ...) before the C is taken to hang (default
+        :data:`verify.isolation.DEFAULT_TIMEOUT`: 60 s + 2 ms per sample).
     progress : callable, optional
         Called with a short line per scenario.
 
     Returns
     -------
     VerifyReport
-        ``.ok`` / ``.exit_status`` (0 when every check passed, else 1).
+        ``.ok`` / ``.exit_status`` (0 when every check passed, else 1). A
+        variant whose C crashed, aborted or hung has ``.fault`` set.
 
     Raises
     ------
     VerifyError
         Bad input: no folder or no generated C in it, C that does not
         compile, missing ARM tools with ``arm="require"``.
+    verify.isolation.IsolationError
+        The child process could not start (e.g. an unguarded main script).
     """
     if arm not in ARM_MODES:
         raise VerifyError(f"--arm must be one of {', '.join(ARM_MODES)} (got {arm!r})")
@@ -239,15 +272,14 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
         raise VerifyError(f"--long must be >= 0 samples (got {long_n})")
     t_start = time.perf_counter()
     c_dir = Path(c_dir)
-    build_root = Path(build_root)
+    build_root = Path(build_root).resolve()
+    golden_dir = Path(golden_dir)
     variants = detect_variants(c_dir, cfg)
     arm_on, arm_text = _arm_tools(arm)
-    module = _build(c_dir, [v.prefix for v in variants], build_root, f"{c_dir}")
-    plant = make_plant(cfg)
+    plant_kind = "arx" if cfg.model.source == "paper" else "physical"  # verify.sil.make_plant's choice
     scenarios = default_scenarios(cfg, long_n=long_n, only=only, scale=scale)
-    links = {sc.name: prepare_links(sc) for sc in scenarios}
+    prefixes = tuple(v.prefix for v in variants)
     u0, y0 = cfg.model.u0, cfg.model.y0
-    a = cfg.actuator
     notes: list[str] = []
     results: list[VariantResult] = []
     for v in variants:
@@ -256,16 +288,6 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
         notes.extend(f"{v.prefix}: {n}" for n in v.notes)
         if vr.problems:
             continue
-        b = CBinding(module, v.prefix, v.numeric_type)
-        twin = make_twin(cfg, v.method, v.numeric_type)
-        md = design_method(cfg, v.method, check=False, analyse=False)
-        tab = rg.RowTables.of(md)
-        other = "float64" if v.numeric_type == "float32" else "float32"
-        ob = None
-        if regression:
-            omod, oprefix = _other_type_module(cfg, v, other, build_root)
-            ob = CBinding(omod, oprefix, other)
-            vr.other_type = f"{other} C rendered from {Path(cfg.source).name} (prefix {oprefix})"
         arm_bin = None
         arm_fail = ""
         if arm_on:
@@ -275,46 +297,178 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
                 arm_bin = armmod.cross_build(c_dir, v.prefix, v.numeric_type, build_root.parent / "arm")
             except (CBuildError, ValueError) as exc:
                 arm_fail = f"cross build failed: {_one_line(exc)}"
-        runs = {}
-        for sc in scenarios:
-            run = run_sil(b, twin, plant, sc, u0=u0, y0=y0, links=links[sc.name])
-            res = ScenarioResult(sc.name, sc.description, sc.n, run.n, run.bit_exact, run.mismatch,
-                                 run.saturated, run.status_seen, run.seconds)
-            vr.scenarios.append(res)
-            if not run.bit_exact:
-                res.arm = "not run (host mismatch)"
-                if progress:
-                    progress(f"{v.prefix} {sc.name}: MISMATCH at sample {run.mismatch.sample}")
-                continue
-            runs[sc.name] = run
-            if arm_on:
+        path = golden_path(cfg.source, v.prefix, golden_dir)
+        task = _HostTask(cfg, c_dir.resolve(), prefixes, build_root, v, scenarios, regression, coverage,
+                         path if golden and path.is_file() else None, golden and update_golden)
+        out = run_isolated(_host_checks, task, timeout=timeout)
+        runs, new_golden = _take_host_checks(vr, out, scenarios)
+        for res in vr.scenarios:
+            run = runs.get(res.scenario)
+            if run is not None and arm_on:
                 res.arm, res.arm_ok = _arm_check(arm_bin, arm_fail, run, v, u0, y0)
-            if regression:
-                _regress(cfg, md, tab, sc, plant, run, v, ob, res, links[sc.name], u0, y0, a)
             if progress:
-                progress(f"{v.prefix} {sc.name}: {run.n} samples, bit-exact, {res.checked_on}")
-        if coverage and vr.scenarios and all(x.bit_exact for x in vr.scenarios):
-            _coverage(vr, b, twin, md, cfg, runs)
+                if run is not None:
+                    progress(f"{v.prefix} {res.scenario}: {run.n} samples, bit-exact, {res.checked_on}")
+                elif res.mismatch is not None:
+                    progress(f"{v.prefix} {res.scenario}: MISMATCH at sample {res.mismatch.sample}")
+        if progress and vr.fault is not None:
+            progress(f"{v.prefix}: FAULT: {vr.fault.message()}")
         if golden:
-            path = golden_path(cfg.source, v.prefix, golden_dir)
-            full = all(s.bit_exact for s in vr.scenarios)
+            old = vr.golden
+            vr.golden = None
+            full = vr.fault is None and all(s.bit_exact for s in vr.scenarios)
             if update_golden:
-                if full and vr.ok:
+                if full and vr.ok and new_golden is not None:
                     from codegen.files import write_text_atomic
 
-                    write_text_atomic(path, golden_text(v, cfg.source, runs))
+                    text, result = new_golden
+                    write_text_atomic(path, text)
                     vr.golden_written = str(path)
+                    old = dataclasses.replace(result, path=str(path))
                 else:
                     vr.golden_note = "not updated: the variant failed a check"
-            if path.is_file():
-                vr.golden = compare_golden(b, v, path)
-            elif not vr.golden_note:
+            if old is not None:
+                vr.golden = old
+            elif not vr.golden_note and vr.fault is None:
                 vr.golden_note = f"no golden vectors ({path.name}); write them with codegen verify --update-golden"
         vr.cortex_m4, vr.cortex_m4_note = _cortex_m4(c_dir, v, arm)
         vr.objects, vr.objects_notes = _object_rules(c_dir, v, arm)
         vr.pil, vr.pil_note = _pil(c_dir, v, cfg, runs, arm)
-    return VerifyReport(str(cfg.source), str(c_dir), plant.kind, results, arm_text,
+        if coverage and vr.fault is None and vr.coverage is not None:
+            vr.structural, vr.structural_note = _structural(c_dir, v, cfg, runs, vr.directed_seqs, build_root, arm)
+    return VerifyReport(str(cfg.source), str(c_dir), plant_kind, results, arm_text,
                         time.perf_counter() - t_start, notes)
+
+
+# --- the host checks, in the child process (verify.isolation) ----------------------------------
+
+@dataclass(frozen=True)
+class _HostTask:
+    """What the child needs for one variant's host checks (picklable)."""
+
+    cfg: Config
+    c_dir: Path
+    prefixes: tuple[str, ...]      # every variant of the folder: one cffi module for all (cached)
+    build_root: Path
+    variant: CVariant
+    scenarios: list
+    regression: bool
+    coverage: bool
+    golden_file: Path | None       # committed golden vectors to replay
+    golden_update: bool            # also make (and replay) the new golden vectors
+
+
+def _host_checks(probe: Probe, task: _HostTask) -> dict:
+    """One variant's checks that execute C on the host; run by :func:`verify.isolation.run_isolated`.
+
+    Sends ``("other_type", text)``, ``("scenario", (ScenarioResult, SilRun or
+    None))`` after each SIL run and ``("regression", (name, per_step,
+    per_step_other, closed_loops))`` after its regression, so that the
+    parent keeps them if a later phase crashes; returns coverage and golden.
+    """
+    cfg, v = task.cfg, task.variant
+    probe.phase("load", f"the cffi module of {task.c_dir}")
+    module = _build(task.c_dir, list(task.prefixes), task.build_root, f"{task.c_dir}")
+    b = CBinding(module, v.prefix, v.numeric_type)
+    probe.attach(b)
+    plant = make_plant(cfg)
+    twin = make_twin(cfg, v.method, v.numeric_type)
+    md = design_method(cfg, v.method, check=False, analyse=False)
+    tab = rg.RowTables.of(md)
+    ob = None
+    if task.regression:
+        other = "float64" if v.numeric_type == "float32" else "float32"
+        probe.phase("load", f"the {other} C rendered from {Path(cfg.source).name}")
+        omod, oprefix = _other_type_module(cfg, v, other, task.build_root)
+        ob = CBinding(omod, oprefix, other)
+        probe.attach(ob)
+        probe.send("other_type", f"{other} C rendered from {Path(cfg.source).name} (prefix {oprefix})")
+    u0, y0, a = cfg.model.u0, cfg.model.y0, cfg.actuator
+    runs, results = {}, []
+    for sc in task.scenarios:
+        links = prepare_links(sc)
+        probe.phase("scenario", sc.name, sc.n)
+        run = run_sil(b, twin, plant, sc, u0=u0, y0=y0, links=links)
+        res = ScenarioResult(sc.name, sc.description, sc.n, run.n, run.bit_exact, run.mismatch,
+                             run.saturated, run.status_seen, run.seconds)
+        results.append(res)
+        if not run.bit_exact:
+            res.arm = "not run (host mismatch)"
+            probe.send("scenario", (res, None))
+            continue
+        runs[sc.name] = run
+        probe.send("scenario", (res, run))
+        if task.regression:
+            probe.phase("regression", sc.name, 2 * sc.n)
+            _regress(cfg, md, tab, sc, plant, run, v, ob, res, links, u0, y0, a)
+            probe.send("regression", (sc.name, res.per_step, res.per_step_other, res.closed_loops))
+    cov = VariantResult(v, [])
+    if task.coverage and results and all(x.bit_exact for x in results):
+        _coverage(cov, b, twin, md, cfg, runs, probe)
+    out = {"coverage": cov.coverage, "paths_seen": cov.paths_seen, "paths_missed": cov.paths_missed,
+           "directed": cov.directed, "directed_seqs": cov.directed_seqs, "golden": None, "new_golden": None}
+    if task.golden_file is not None:
+        out["golden"] = _replay_golden(probe, b, v, task.golden_file)
+    if task.golden_update and results and all(x.bit_exact for x in results):
+        text = golden_text(v, cfg.source, runs)
+        work = Path(tempfile.mkdtemp(prefix="golden-", dir=task.build_root))
+        try:
+            new = work / task.golden_file.name if task.golden_file else work / "golden.csv"
+            new.write_text(text)
+            out["new_golden"] = (text, _replay_golden(probe, b, v, new))
+        finally:
+            shutil.rmtree(work, ignore_errors=True)
+    return out
+
+
+def _replay_golden(probe: Probe, b, v: CVariant, path: Path) -> GoldenResult:
+    _, blocks = read_golden(path)
+    probe.phase("golden", path.name, sum(len(c["k"]) for c in blocks.values()), tuple(blocks))
+    return compare_golden(b, v, path)
+
+
+def _take_host_checks(vr: VariantResult, out, scenarios: list) -> tuple[dict, tuple | None]:
+    """Fill ``vr`` from the child's partial results, result or fault; (bit-exact runs, new golden or None)."""
+    runs: dict = {}
+    by_name: dict[str, ScenarioResult] = {}
+    for kind, payload in out.parts:
+        if kind == "other_type":
+            vr.other_type = payload
+        elif kind == "scenario":
+            res, run = payload
+            vr.scenarios.append(res)
+            by_name[res.scenario] = res
+            if run is not None:
+                runs[res.scenario] = run
+        elif kind == "regression":
+            name, per_step, per_step_other, closed_loops = payload
+            res = by_name[name]
+            res.per_step, res.per_step_other, res.closed_loops = per_step, per_step_other, closed_loops
+    if out.fault is not None:
+        _record_fault(vr, out.fault, scenarios)
+    r = out.result
+    if r is None:
+        return runs, None
+    vr.coverage, vr.paths_seen, vr.paths_missed = r["coverage"], r["paths_seen"], r["paths_missed"]
+    vr.directed = r["directed"]
+    vr.directed_seqs = r["directed_seqs"]
+    vr.golden = r["golden"]
+    return runs, r["new_golden"]
+
+
+def _record_fault(vr: VariantResult, f: Fault, scenarios: list) -> None:
+    """The fault on the variant, and on the scenario or vector it hit (as its first difference)."""
+    vr.fault = f
+    m = None
+    if f.sample is not None:
+        m = Mismatch(f.sample, f.inputs, f.numeric_type, (), (), where=f"{f.detail} in {f.prefix}_step at ")
+    if f.phase.kind == "scenario":
+        sc = next(s for s in scenarios if s.name == f.phase.name)
+        res = ScenarioResult(sc.name, sc.description, sc.n, f.sample or 0, False, m, 0, 0, f.seconds)
+        res.arm = f"not run (host {f.kind})"
+        vr.scenarios.append(res)
+    elif f.phase.kind in ("directed", "search") and m is not None:
+        vr.directed.append((f.phase.name, f.phase.samples, m))
 
 
 def _arm_check(binary, fail: str, run, v: CVariant, u0: float, y0: float) -> tuple[str, bool]:
@@ -357,7 +511,7 @@ def _regress(cfg, md, tab, sc, plant, run, v, ob, res: ScenarioResult, links, u0
                         rg.closed_loop(cfg, md, tab, sc, plant.kind, c64, design)]
 
 
-def _coverage(vr: VariantResult, b, twin, md, cfg: Config, runs: dict) -> None:
+def _coverage(vr: VariantResult, b, twin, md, cfg: Config, runs: dict, probe: Probe) -> None:
     """Directed and coverage-guided open-loop vectors on the C and the twin, then table and path coverage."""
     from . import coverage as cv
 
@@ -365,9 +519,15 @@ def _coverage(vr: VariantResult, b, twin, md, cfg: Config, runs: dict) -> None:
     recs = [cv.Recorded(name, r.outputs, r.states, r.init_state) for name, r in runs.items()]
 
     def record(name, u0, y0, seq):
+        probe.phase("directed", name, len(seq))
         m, rec = cv.record_open_loop(b, twin, seq, u0, y0, name)
         vr.directed.append((name, len(seq), m))
+        vr.directed_seqs.append((name, u0, y0, seq))
         return rec
+
+    def search(name, u0, y0, seq):
+        probe.phase("search", name, len(seq))
+        return cv.record_open_loop(b, twin, seq, u0, y0, name)[1]
 
     scale = abs(cfg.compare.step) or 1e-3
     for name, u0, y0, seq in cv.directed_vectors(twin, cfg.model.u0, cfg.model.y0, scale):
@@ -376,15 +536,42 @@ def _coverage(vr: VariantResult, b, twin, md, cfg: Config, runs: dict) -> None:
         return
     n_fixed = len(vr.directed)
     kept = cv.search_vectors(twin, md.table, vr.variant.numeric_type, a.u_min, a.u_max, cfg.model.y0, scale,
-                             recs, lambda name, u0, y0, seq: cv.record_open_loop(b, twin, seq, u0, y0, name)[1])
+                             recs, search)
     # Keep only the search's vectors that added coverage, each run (and compared) once more for the record.
     del vr.directed[n_fixed:]
+    del vr.directed_seqs[n_fixed:]
     for name, u0, y0, seq in kept:
         recs.append(record(name, u0, y0, seq))
+    probe.phase("coverage", "tables and paths", sum(r.outputs.size for r in recs))
     vr.coverage = cv.table_coverage(md.table, vr.variant.numeric_type, a.u_min, a.u_max, recs)
     vr.paths_seen, vr.paths_missed = cv.status_coverage(
         recs, scheduled=md.scheduled, buffered=md.buffer_delay is not None, u_min=a.u_min, u_max=a.u_max,
         numeric_type=vr.variant.numeric_type, window=cfg.gpc.schedule_window)
+
+
+def _structural(c_dir: Path, v: CVariant, cfg: Config, runs: dict, seqs: list, build_root: Path, arm_mode: str):
+    """Statements, branches (gcc, gcovr) and MC/DC (clang-19) of the C over every vector run (verify.structural).
+
+    The instrumented runners are separate programs, so this runs in the parent. A missing tool skips it
+    with ``--arm auto`` on a developer machine and fails under ``CI=true`` or ``--arm require``.
+    """
+    import os
+
+    from . import structural as st
+    from .arm import ToolNotFoundError
+
+    vecs = [(name, cfg.model.u0, cfg.model.y0, r.y_in, r.tau, r.new, r.r_in) for name, r in runs.items()]
+    vecs += [st.from_sequence(name, a, b, seq) for name, a, b, seq in seqs]
+    try:
+        rep = st.structural_coverage(c_dir, v.prefix, v.numeric_type, vecs, u0=cfg.model.u0, y0=cfg.model.y0,
+                                     work_dir=Path(build_root).parent / "structural")
+    except ToolNotFoundError as exc:
+        if arm_mode == "require" or os.environ.get("CI") == "true":
+            return None, f"failed: {_one_line(exc)}"
+        return None, f"skipped: {_one_line(exc)}"
+    except (CBuildError, ValueError, RuntimeError) as exc:
+        return None, f"failed: {_one_line(exc)}"
+    return rep, f"{len(vecs)} vectors"
 
 
 _PIL_SAMPLES = 3000  # per target: one scenario's recorded inputs (the broadest one that ran bit-exact)
