@@ -641,8 +641,33 @@ class SectionSizes:
         return self.data + self.bss
 
 
+class StepFigures:
+    """The figures of a build that holds ``prefix``, ``objects`` (sizes), ``stack`` and ``callees``."""
+
+    @property
+    def total(self) -> SectionSizes:
+        """text/rodata/data/bss of the controller's objects together."""
+        out = SectionSizes()
+        for s in self.objects.values():
+            out = out + s
+        return out
+
+    @property
+    def step_stack(self) -> int:
+        """Stack bytes of ``<prefix>_step``'s own frame (``-fstack-usage``)."""
+        return self.stack[f"{self.prefix}_step"][0]
+
+    @property
+    def step_stack_kind(self) -> str:
+        return self.stack[f"{self.prefix}_step"][1]
+
+    @property
+    def step_callees(self) -> tuple[str, ...]:
+        return self.callees.get(f"{self.prefix}_step", ())
+
+
 @dataclass(frozen=True)
-class CortexM4Report:
+class CortexM4Report(StepFigures):
     """Sizes and stack use of the generated C built for a Cortex-M4F.
 
     ``stack`` maps each function to (bytes, qualifier) from GCC's ``.su``
@@ -658,26 +683,6 @@ class CortexM4Report:
     stack: dict[str, tuple[int, str]]
     callees: dict[str, tuple[str, ...]]
     instance_bytes: int | None = None
-
-    @property
-    def total(self) -> SectionSizes:
-        out = SectionSizes()
-        for s in self.objects.values():
-            out = out + s
-        return out
-
-    @property
-    def step_stack(self) -> int:
-        """Stack bytes of ``<prefix>_step`` itself."""
-        return self.stack[f"{self.prefix}_step"][0]
-
-    @property
-    def step_stack_kind(self) -> str:
-        return self.stack[f"{self.prefix}_step"][1]
-
-    @property
-    def step_callees(self) -> tuple[str, ...]:
-        return self.callees.get(f"{self.prefix}_step", ())
 
     def format(self) -> str:
         """A Markdown table of the sizes and the stack of each function."""

@@ -37,8 +37,8 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from ..arm import _CI_EDGE, _SU_LINE, RunnerError, SectionSizes, ToolNotFoundError, _check_args, _is_buffered, \
-    _parse_size_a, _tool_id
+from ..arm import (_CI_EDGE, _SU_LINE, RunnerError, SectionSizes, StepFigures, ToolNotFoundError, _check_args,
+                   _is_buffered, _parse_size_a, _tool_id)
 from ..cbuild import STRICT_FLAGS, run_tool
 from .targets import Target, get_target
 
@@ -110,7 +110,7 @@ def find_tool(name: str) -> str:
 
 
 @dataclass(frozen=True)
-class PilBuild:
+class PilBuild(StepFigures):
     """A linked bare-metal image and what was measured on it.
 
     Attributes
@@ -148,23 +148,7 @@ class PilBuild:
     @property
     def controller(self) -> SectionSizes:
         """text/rodata/data/bss of the controller's objects together."""
-        out = SectionSizes()
-        for s in self.objects.values():
-            out = out + s
-        return out
-
-    @property
-    def step_stack(self) -> int:
-        """Stack bytes of ``<prefix>_step``'s own frame (``-fstack-usage``)."""
-        return self.stack[f"{self.prefix}_step"][0]
-
-    @property
-    def step_stack_kind(self) -> str:
-        return self.stack[f"{self.prefix}_step"][1]
-
-    @property
-    def step_callees(self) -> tuple[str, ...]:
-        return self.callees.get(f"{self.prefix}_step", ())
+        return self.total
 
 
 def _digest(parts: dict) -> str:
