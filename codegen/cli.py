@@ -240,7 +240,9 @@ def cmd_verify(args) -> int:
     cfg = _load(args)
     if args.long < 100_000:
         _warn(f"--long {args.long}: the long run is shorter than the 100,000 samples the verification asks for")
-    rep = verify_c_dir(cfg, args.c_dir, arm=args.arm, long_n=args.long, update_golden=args.update_golden)
+    targets = None if args.target is None else tuple(t.strip() for t in args.target.split(",") if t.strip())
+    rep = verify_c_dir(cfg, args.c_dir, arm=args.arm, long_n=args.long, update_golden=args.update_golden,
+                       targets=targets)
     sys.stdout.write(summary_table(rep))
     files = report_files(rep, args.out)
     write_files_atomic(files)
@@ -312,6 +314,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="replay on ARM under qemu-arm: when installed (default), required, or not at all")
     p.add_argument("--long", type=int, default=100_000, metavar="N",
                    help="samples of the long run (default: 100000)")
+    p.add_argument("--target", default=None, metavar="LIST",
+                   help="where the C runs besides the host: comma-separated among armv7, cortex-m4f, cortex-m7, "
+                        "cortex-m3, cortex-m0 (default: all; --arm says whether missing tools skip or fail)")
     p.add_argument("--update-golden", action="store_true",
                    help="rewrite verify/golden/ from this run when every check passes")
     return parser

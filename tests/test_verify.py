@@ -197,3 +197,18 @@ def test_an_empty_golden_file_does_not_pass():
 
     assert not GoldenResult("g.csv", samples=0, differing=0, first=None).ok
     assert GoldenResult("g.csv", samples=10, differing=0, first=None).ok
+
+
+def test_targets_select_where_the_c_runs_and_a_bad_name_is_one_line(tmp_path, capsys):
+    need_tool("cc")
+    assert main(["verify", "--c-dir", str(GENERATED), "--out", str(tmp_path / "r"), "--config", str(PAPER),
+                 "--target", "armv7,nonesuch"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("codegen: error: --target: unknown target(s) nonesuch")
+    if not (have_tool("qemu-system-arm") and have_tool("arm-none-eabi-gcc")):
+        return
+    rep = verify_c_dir(load_config(PAPER), GENERATED, arm="require", long_n=0, scale=0.2, build_root=BUILD_ROOT,
+                       only=("step_up", "prbs"), targets=("cortex-m0",))
+    (vr,) = rep.variants
+    assert rep.ok and [t.target for t in vr.pil.targets] == ["cortex-m0"]
+    assert all(s.arm == "not run" for s in vr.scenarios)  # armv7 not chosen

@@ -214,7 +214,7 @@ def _sil_as_loop(run, sc: Scenario) -> LoopRun:
 def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: int = LONG_RUN,
                  scale: float = 1.0, only: tuple[str, ...] | None = None, regression: bool = True,
                  golden: bool = True, update_golden: bool = False, golden_dir: Path | str = GOLDEN_DIR,
-                 coverage: bool = True,
+                 coverage: bool = True, targets: tuple[str, ...] | None = None,
                  build_root: Path | str = DEFAULT_BUILD_ROOT,
                  timeout: Timeout | None = None,
                  progress: Callable[[str], None] | None = None) -> VerifyReport:
@@ -237,6 +237,10 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
         Shorten the scenarios / keep only some (tests).
     regression, golden : bool
         Run the design regression / the golden-vector replay.
+    targets : tuple of str, optional
+        Where the C runs besides the host: ``armv7`` (qemu-user) and the
+        Cortex-M machines of :data:`verify.pil.DEFAULT_TARGETS`; None: all.
+        ``arm`` still says whether missing tools skip (``auto``) or fail.
     coverage : bool
         Run the directed vectors and measure table, coefficient and path
         coverage (:mod:`verify.coverage`); below 100 % fails.
@@ -275,7 +279,15 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
     build_root = Path(build_root).resolve()
     golden_dir = Path(golden_dir)
     variants = detect_variants(c_dir, cfg)
-    arm_on, arm_text = _arm_tools(arm)
+    from .pil import DEFAULT_TARGETS as _PIL_TARGETS
+
+    chosen = tuple(targets) if targets is not None else ("armv7",) + tuple(_PIL_TARGETS)
+    unknown = [t for t in chosen if t not in ("host", "armv7") + tuple(_PIL_TARGETS)]
+    if unknown:
+        raise VerifyError(f"--target: unknown target(s) {', '.join(unknown)} (known: host, armv7, "
+                          f"{', '.join(_PIL_TARGETS)})")
+    pil_targets = tuple(t for t in _PIL_TARGETS if t in chosen)
+    arm_on, arm_text = _arm_tools(arm if "armv7" in chosen else "off")
     plant_kind = "arx" if cfg.model.source == "paper" else "physical"  # verify.sil.make_plant's choice
     scenarios = default_scenarios(cfg, long_n=long_n, only=only, scale=scale)
     prefixes = tuple(v.prefix for v in variants)
@@ -333,7 +345,7 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
                 vr.golden_note = f"no golden vectors ({path.name}); write them with codegen verify --update-golden"
         vr.cortex_m4, vr.cortex_m4_note = _cortex_m4(c_dir, v, arm)
         vr.objects, vr.objects_notes = _object_rules(c_dir, v, arm)
-        vr.pil, vr.pil_note = _pil(c_dir, v, cfg, runs, arm)
+        vr.pil, vr.pil_note = _pil(c_dir, v, cfg, runs, arm if pil_targets else "off", pil_targets)
         if coverage and vr.fault is None and vr.coverage is not None:
             vr.structural, vr.structural_note = _structural(c_dir, v, cfg, runs, vr.directed_seqs, build_root, arm)
     return VerifyReport(str(cfg.source), str(c_dir), plant_kind, results, arm_text,
@@ -578,7 +590,7 @@ _PIL_SAMPLES = 3000  # per target: one scenario's recorded inputs (the broadest 
 _PIL_ORDER = ("prbs", "faults", "saturation", "loss_30", "step_up")
 
 
-def _pil(c_dir: Path, v: CVariant, cfg: Config, runs: dict, arm_mode: str):
+def _pil(c_dir: Path, v: CVariant, cfg: Config, runs: dict, arm_mode: str, targets: tuple[str, ...] = ()):
     """The recorded inputs of one scenario on the four Cortex-M machines under qemu-system-arm (verify.pil)."""
     if arm_mode == "off":
         return None, "off (--arm off)"
@@ -592,7 +604,7 @@ def _pil(c_dir: Path, v: CVariant, cfg: Config, runs: dict, arm_mode: str):
     k = min(_PIL_SAMPLES, run.n)
     vectors = {"y": run.y_in[:k], "tau": run.tau[:k], "new": run.new[:k], "r": run.r_in[:k]}
     try:
-        rep = pil.pil_report(c_dir, v.prefix, v.numeric_type, vectors=vectors,
+        rep = pil.pil_report(c_dir, v.prefix, v.numeric_type, targets or pil.DEFAULT_TARGETS, vectors=vectors,
                              twin=make_twin(cfg, v.method, v.numeric_type), u0=cfg.model.u0, y0=cfg.model.y0)
     except ToolNotFoundError as exc:
         if arm_mode == "auto":
