@@ -607,7 +607,9 @@ def _pil(c_dir: Path, v: CVariant, cfg: Config, runs: dict, arm_mode: str, targe
         rep = pil.pil_report(c_dir, v.prefix, v.numeric_type, targets or pil.DEFAULT_TARGETS, vectors=vectors,
                              twin=make_twin(cfg, v.method, v.numeric_type), u0=cfg.model.u0, y0=cfg.model.y0)
     except ToolNotFoundError as exc:
-        if arm_mode == "auto":
+        import os
+
+        if arm_mode == "auto" and os.environ.get("CI") != "true":
             return None, f"skipped: {_one_line(exc)}"
         return None, f"failed: {_one_line(exc)}"
     return rep, f"scenario {name}, {k} samples"
