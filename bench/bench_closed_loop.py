@@ -88,7 +88,8 @@ def main() -> None:
     _steps_table("physical simulator (identified design)", PhysicalPlant(sim, u0), make_controllers(ident),
                  u0, y0, 5, 200, cfg.network)
 
-    print("Monte Carlo of codegen compare: all 7 controllers (6 + gpc_scheduled with the other τ rule),")
+    print("Monte Carlo of codegen compare: every controller of each case (the paper's 6, gpc_scheduled with the")
+    print("other τ rule, and gpc_tuned where the design config is not the paper's: 7 on ARX, 8 + 7 physical),")
     print("loops + step_info metrics + statistics, no figures; includes designing the controllers (~0.35 s per design)")
     print(f"  {'runs':>6} {'ARX only':>10} {'per run':>9} {'ARX + 2 physical':>17} {'per run':>9}")
     rows = []
