@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .config import DEFAULT_CONFIG, load_config
+from .config import DEFAULT_CONFIG, identified_path, load_config
 from .errors import CodegenError
 
 __all__ = ["main"]
@@ -63,10 +63,15 @@ def cmd_identify(args) -> int:
     from .identify import identified_config_text, identify_from_config
 
     cfg = _load(args)
+    out = args.out or identified_path(args.config, cfg)
+    if out.resolve() == Path(args.config).resolve():
+        print(f"codegen: error: {args.config}: compare.identified_config: identify would overwrite the config "
+              f"it reads; give --out", file=sys.stderr)
+        return EXIT_USAGE
     result = identify_from_config(cfg)
     print(result.report())
-    write_text_atomic(args.out, identified_config_text(cfg, result))
-    print(f"wrote {args.out}")
+    write_text_atomic(out, identified_config_text(cfg, result))
+    print(f"wrote {out}")
     return EXIT_OK
 
 
@@ -105,7 +110,7 @@ def cmd_tune(args) -> int:
     from .campaign.validation import check_validation
 
     cfg = _load(args)
-    ident = args.identified or args.config.with_name(f"{args.config.stem}_identified.toml")
+    ident = args.identified or identified_path(args.config, cfg)
     design = load_config(ident)
     check_validation(cfg, design)
     out = args.out or ident
@@ -143,7 +148,7 @@ def cmd_compare(args) -> int:
 
     cfg = _load(args)
     runs, scenario = check_options(cfg, args.runs, args.scenario)
-    ident = args.identified or args.config.with_name(f"{args.config.stem}_identified.toml")
+    ident = args.identified or identified_path(args.config, cfg)
     identified, skipped = None, None
     if args.identified is not None or ident.exists():
         identified = load_config(ident)
@@ -276,15 +281,17 @@ def _parser() -> argparse.ArgumentParser:
                    help="CSV of t and voltage or current (see simulate.csv_signal)")
 
     p = add("identify", cmd_identify, "identify an ARX model from a PRBS run and write a design config")
-    p.add_argument("--out", type=Path, default=Path("configs/dq250_identified.toml"),
-                   help="config to write (default: configs/dq250_identified.toml)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="config to write (default: compare.identified_config of --config, relative to its "
+                        "folder, else <config>_identified.toml beside it)")
 
     p = add("compare", cmd_compare, "compare the controllers in closed loop over the network (Figs 6-8)")
     p.add_argument("--runs", default=None, help="Monte Carlo runs (network seeds); default: compare.runs")
     p.add_argument("--out", type=Path, default=Path("compare_out"), help="output folder (default: compare_out)")
     p.add_argument("--scenario", default=None, help="step, ramp or sequence; default: compare.scenario")
     p.add_argument("--identified", type=Path, default=None,
-                   help="identified design for the physical simulator (default: <config>_identified.toml)")
+                   help="identified design for the physical simulator (default: compare.identified_config, "
+                        "else <config>_identified.toml)")
     p.add_argument("--require", action="store_true",
                    help="exit 1 when the configured controller misses a requirement of --config's "
                         "[requirements] (judged on the physical simulator, else on the ARX model)")
@@ -292,7 +299,8 @@ def _parser() -> argparse.ArgumentParser:
     p = add("tune", cmd_tune, "search the buffered GPC's horizons, lambda, T-filter and buffer delay on the "
                                "physical simulator against the requirements; write the tuned config")
     p.add_argument("--identified", type=Path, default=None,
-                   help="identified design the candidates start from (default: <config>_identified.toml)")
+                   help="identified design the candidates start from (default: compare.identified_config, "
+                        "else <config>_identified.toml)")
     p.add_argument("--out", type=Path, default=None,
                    help="tuned config to write (default: the identified config itself)")
 

@@ -39,6 +39,7 @@ __all__ = [
     "DEFAULT_CONFIG",
     "C_RESERVED_WORDS",
     "check_c_identifier",
+    "identified_path",
 ]
 
 DEFAULT_CONFIG = Path("configs/dq250.toml")
@@ -279,6 +280,9 @@ class CompareSpec:
     runs: int = 20
     steps: tuple[float, ...] = (0.01, 0.05, 0.1, 0.2)
     scenario_duration: float = 1.0
+    # The identified design (codegen identify's output, codegen tune's input and output), relative to
+    # this config's folder; "" means "<this config's name>_identified.toml" beside it.
+    identified_config: str = ""
 
 
 @dataclass(frozen=True)
@@ -632,6 +636,9 @@ def _check_ranges(cfg: Config, where: str) -> None:
     need(cmp_.duration > 0, "compare.duration", f"must be > 0 (got {cmp_.duration!r})")
     need(cmp_.runs >= 1, "compare.runs", f"must be >= 1 (got {cmp_.runs})")
     need(cmp_.step != 0, "compare.step", "must be non-zero")
+    idc = cmp_.identified_config
+    need(idc == "" or (idc.endswith(".toml") and "\x00" not in idc and not Path(idc).is_absolute()),
+         "compare.identified_config", f"must be a relative path of a .toml file (got {idc!r})")
     need(all(v > 0 for v in cmp_.steps), "compare.steps",
          f"sizes must be > 0 (each gives a step up and a step down; got {list(cmp_.steps)!r})")
     need(len(set(cmp_.steps)) == len(cmp_.steps), "compare.steps", f"names a size twice (got {list(cmp_.steps)!r})")
@@ -713,6 +720,21 @@ def _check_t_filter(t: tuple[float, ...], where: str) -> None:
         rho = float(np.max(np.abs(np.roots(t))))
         if not rho < 1.0:
             raise _fail(where, "gpc.t_filter", f"roots must lie inside the unit circle (largest |root| {rho:.6g})")
+
+
+def identified_path(config_path: str | Path, cfg: Config) -> Path:
+    """Where the identified design of the config at ``config_path`` lives (``compare.identified_config``).
+
+    One rule for ``identify --out``, ``compare`` and ``tune``: the field,
+    relative to the config's folder; else the config itself when its model
+    is identified; else ``<stem>_identified.toml`` beside it.
+    """
+    p = Path(config_path)
+    if cfg.compare.identified_config:
+        return p.parent / cfg.compare.identified_config
+    if cfg.model.source == "identified":
+        return p  # an identified design is its own: no "<stem>_identified_identified.toml"
+    return p.parent / f"{p.stem}_identified.toml"
 
 
 def load_config(path: str | Path) -> Config:

@@ -116,6 +116,8 @@ def identified_config(cfg: Config, result: IdentResult) -> Config:
         gpc=dataclasses.replace(cfg.gpc, lam=float(lam), hc=hc, hi_after_delay=1, hp_after_delay=hp,
                                 lambda_average=-1.0, lambda_identification=-1.0, lambda_scheduled=-1.0),
         actuator=dataclasses.replace(cfg.actuator, u_min=float(u_low), u_max=float(u_high)),
+        # An identified design is its own identified config (codegen.config.identified_path).
+        compare=dataclasses.replace(cfg.compare, identified_config=""),
     )
 
 

@@ -110,3 +110,22 @@ def test_simulate_bad_csv_is_one_line_and_writes_nothing(tmp_path):
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert "bad.csv: line 2" in r.stderr
     assert not out.exists()
+
+
+def test_the_identified_config_is_found_next_to_the_config_by_one_rule(tmp_path):
+    """identify --out, compare and tune share codegen.config.identified_path."""
+    from codegen.config import identified_path, load_config, parse_config
+
+    cfg = load_config(ROOT / "configs" / "dq250.toml")
+    assert identified_path(ROOT / "configs" / "dq250.toml", cfg) == ROOT / "configs" / "dq250_identified.toml"
+    mine = tmp_path / "sub" / "mine.toml"
+    plain = parse_config({})
+    assert identified_path(mine, plain) == tmp_path / "sub" / "mine_identified.toml"
+    named = parse_config({"compare": {"identified_config": "other.toml"}})
+    assert identified_path(mine, named) == tmp_path / "sub" / "other.toml"
+    ident = load_config(ROOT / "configs" / "dq250_identified.toml")
+    assert identified_path(ROOT / "configs" / "dq250_identified.toml", ident) == \
+        ROOT / "configs" / "dq250_identified.toml"
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[compare]\nidentified_config = "/abs/x.toml"\n')
+    assert main(["identify", "--config", str(bad)]) == 2

@@ -267,7 +267,10 @@ def test_compare_command_writes_the_table_and_plots_deterministically(tmp_path, 
 
 
 def test_compare_command_uses_the_identified_config_beside_the_config(tmp_path, phys):
-    cfg_path = write_config(tmp_path, small(CFG, 0.02), "x.toml")
+    base = small(CFG, 0.02)
+    # No compare.identified_config: the rule's fallback, <stem>_identified.toml beside the config.
+    base = dataclasses.replace(base, compare=dataclasses.replace(base.compare, identified_config=""))
+    cfg_path = write_config(tmp_path, base, "x.toml")
     write_config(tmp_path, small(phys, 0.02), "x_identified.toml")
     out = tmp_path / "out"
     assert main(["compare", "--config", str(cfg_path), "--runs", "2", "--scenario", "ramp", "--out", str(out)]) == 0

@@ -39,7 +39,8 @@ NOT_CHECKED = RequirementsSpec(**{f.name: (0.02 if f.name == "error_time" else m
 def tiny(cfg=CFG, duration=0.2, requirements=LOOSE):
     return dataclasses.replace(
         cfg,
-        compare=dataclasses.replace(cfg.compare, steps=(0.01,), scenario_duration=duration, runs=2, duration=0.02),
+        compare=dataclasses.replace(cfg.compare, steps=(0.01,), scenario_duration=duration, runs=2, duration=0.02,
+                                    identified_config=""),
         spread=dataclasses.replace(cfg.spread, parameters=("K",), runs=2),
         requirements=requirements)
 

@@ -23,7 +23,7 @@ SPACE = TuneSpec(hc=(2.0,), hp_after_delay=(50.0,), lam=(0.1, 10.0), t_root=(0.9
 
 def tiny(space: TuneSpec = SPACE):
     """Short scenarios, two step sizes, few seeds, one spread parameter: seconds, not minutes."""
-    c = dataclasses.replace(CFG.compare, runs=2, steps=(0.01, 0.05), scenario_duration=0.35)
+    c = dataclasses.replace(CFG.compare, runs=2, steps=(0.01, 0.05), scenario_duration=0.35, identified_config="")
     s = dataclasses.replace(CFG.spread, parameters=("K",), runs=2, corners=False)
     r = dataclasses.replace(CFG.requirements, error_time=0.1)
     return dataclasses.replace(CFG, compare=c, spread=s, requirements=r, tune=space)
