@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .cbuild import OPT_FLAGS, STRICT_FLAGS, CBuildError, run_tool
+from .cbuild import OPT_FLAGS, STRICT_FLAGS, CBuildError, build_output, run_tool
 
 __all__ = [
     "ARM_LINUX_CC",
@@ -207,22 +207,9 @@ def _build_runner(cc: str, flags: Sequence[str], c_dir: Path | str, prefix: str,
         "cc": [cc, _tool_id(cc_path)],
     }
     digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
-    work_dir = Path(work_dir).resolve()
-    out = work_dir / f"{prefix}-{real}-{tag}-{digest[:16]}"
-    if out.is_file():
-        return out
-    work_dir.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{out.name}.", dir=work_dir)
-    os.close(fd)
-    tmp = Path(tmp_name)
-    try:
-        run_tool([cc_path, *all_flags, "-I", str(c_dir), str(RUNNER_SOURCE), str(c_dir / f"{prefix}.c"),
-              str(c_dir / f"{prefix}_tables.c"), "-o", str(tmp)],
-             f"building the runner for {prefix} ({real}, {tag})")
-        os.replace(tmp, out)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return out
+    out = Path(work_dir).resolve() / f"{prefix}-{real}-{tag}-{digest[:16]}"
+    return build_output(out, [cc_path, *all_flags, "-I", str(c_dir), str(RUNNER_SOURCE), str(c_dir / f"{prefix}.c"),
+                              str(c_dir / f"{prefix}_tables.c")], f"building the runner for {prefix} ({real}, {tag})")
 
 
 def cross_build(c_dir: Path | str, prefix: str, real: str | None = None,

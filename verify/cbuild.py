@@ -125,6 +125,23 @@ def run_tool(cmd: Sequence[str], what: str) -> subprocess.CompletedProcess:
     return proc
 
 
+def build_output(out: Path, cmd: Sequence[str], what: str) -> Path:
+    """``cmd -o <temp>`` then rename to ``out`` (a cache entry appears whole or not at all); ``out`` when it exists."""
+    out = Path(out)
+    if out.is_file():
+        return out
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, name = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        run_tool([*cmd, "-o", str(tmp)], what)
+        os.replace(tmp, out)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return out
+
+
 def _compiler_id(cc: str) -> str:
     try:
         proc = subprocess.run([cc, "--version"], capture_output=True, text=True, stdin=subprocess.DEVNULL)

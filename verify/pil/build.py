@@ -39,7 +39,7 @@ from pathlib import Path
 
 from ..arm import (_CI_EDGE, _SU_LINE, RunnerError, SectionSizes, StepFigures, ToolNotFoundError, _check_args,
                    _is_buffered, _parse_size_a, _tool_id)
-from ..cbuild import STRICT_FLAGS, run_tool
+from ..cbuild import STRICT_FLAGS, build_output, run_tool
 from .targets import Target, get_target
 
 __all__ = [
@@ -318,18 +318,6 @@ def build_plugin(work_dir: Path | str = DEFAULT_WORK_DIR, *, cc: str = HOST_CC) 
     cc_path = find_tool(cc)
     key = {"builder": BUILDER_VERSION, "files": _file_hashes([PLUGIN_SOURCE, PLUGIN_HEADER]),
            "flags": PLUGIN_FLAGS, "cc": _tool_id(cc_path)}
-    work_dir = Path(work_dir).resolve()
-    out = work_dir / f"insn_count-{_digest(key)[:16]}.so"
-    if out.is_file():
-        return out
-    work_dir.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(prefix=f".{out.name}.", dir=work_dir)
-    os.close(fd)
-    tmp = Path(name)
-    try:
-        run_tool([cc_path, *PLUGIN_FLAGS, "-I", str(HERE), str(PLUGIN_SOURCE), "-o", str(tmp)],
-                 "building the QEMU instruction-counting plugin")
-        os.replace(tmp, out)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return out
+    out = Path(work_dir).resolve() / f"insn_count-{_digest(key)[:16]}.so"
+    return build_output(out, [cc_path, *PLUGIN_FLAGS, "-I", str(HERE), str(PLUGIN_SOURCE)],
+                        "building the QEMU instruction-counting plugin")
