@@ -85,9 +85,9 @@ CORTEX_M4_SIZE = "arm-none-eabi-size"
 
 ARM_LINUX_FLAGS = ("-O2", "-std=c99", "-ffp-contract=off", "-static")
 ARM_FPU_FLAGS = ("-march=armv7-a", "-mfpu=vfpv3-d16", "-mfloat-abi=hard")
-_CORTEX_M4_TARGET = ("-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-Os",
+CORTEX_M4_TARGET = ("-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-Os",
                      "-std=c99", "-ffp-contract=off")
-CORTEX_M4_FLAGS = (*_CORTEX_M4_TARGET, "-fstack-usage", "-fcallgraph-info=su")
+CORTEX_M4_FLAGS = (*CORTEX_M4_TARGET, "-fstack-usage", "-fcallgraph-info=su")
 
 # Debian package of each tool, for the error message.
 TOOL_PACKAGES = {
@@ -413,9 +413,9 @@ def _elf_machine(path: Path) -> int | None:
     return int.from_bytes(head[18:20], "little" if head[5] == 1 else "big")
 
 
-def _run_runner(cmd: list[str], stimulus: bytes, timeout: float) -> RunnerOutputs:
+def _run_runner(cmd: list[str], stimulus: bytes, timeout: float, env: dict[str, str] | None = None) -> RunnerOutputs:
     try:
-        proc = subprocess.run(cmd, input=stimulus, capture_output=True, timeout=timeout)
+        proc = subprocess.run(cmd, input=stimulus, capture_output=True, timeout=timeout, env=env)
     except OSError as exc:
         raise RunnerError(f"cannot run {cmd[0]!r}: {exc.strerror or exc}") from None
     except subprocess.TimeoutExpired:
@@ -778,7 +778,7 @@ def _instance_size(cc_path: str, c_dir: Path, prefix: str, work: Path) -> int | 
     probe = work / "instance_size.c"
     probe.write_text(f'#include "{prefix}.h"\n{prefix}_instance_t {prefix}_probe_instance;\n')
     obj = work / "instance_size.o"
-    run_tool([cc_path, *_CORTEX_M4_TARGET, "-fno-common", "-I", str(c_dir), "-c", str(probe), "-o", str(obj)],
+    run_tool([cc_path, *CORTEX_M4_TARGET, "-fno-common", "-I", str(c_dir), "-c", str(probe), "-o", str(obj)],
          "measuring the instance struct")
     nm = shutil.which("arm-none-eabi-nm")
     if nm is None:

@@ -22,7 +22,7 @@ beyond the table or the buffer.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -246,7 +246,7 @@ def directed_vectors(twin: GpcController, u0: float, y0: float, y_scale: float, 
 
 def search_vectors(twin: GpcController, table: RstTable, numeric_type: str, u_min: float, u_max: float,
                    y0: float, y_scale: float, runs: list[Recorded], record, *, seed: int = 2024,
-                   budget: int = 1500, length: int = 60) -> list[tuple[str, float, float, list[tuple]]]:
+                   budget: int = 1500, length: int = 60) -> list[tuple[str, float, float, list[tuple], Recorded]]:
     """Coverage-guided vectors: random segments kept when they observe a coefficient nothing else has.
 
     Each candidate aims at one unobserved coefficient of row ρ: it resets to
@@ -258,7 +258,7 @@ def search_vectors(twin: GpcController, table: RstTable, numeric_type: str, u_mi
     sum) and kicks y or r by random amounts every few samples (large
     increments in the Δu history for the R terms). ``record(name, u0, y0,
     seq)`` runs one vector on the C and the twin and returns its
-    :class:`Recorded`. Deterministic for a seed; stops when every
+    :class:`Recorded`; the kept vectors come back with theirs. Deterministic for a seed; stops when every
     coefficient is observed or after ``budget`` candidates.
     """
     rng = np.random.default_rng(seed)
@@ -293,7 +293,7 @@ def search_vectors(twin: GpcController, table: RstTable, numeric_type: str, u_mi
         gained = missing - set(own.unobserved)
         if gained:
             missing -= gained
-            kept.append((f"search_{i}", u_start, y_ref, seq))
+            kept.append((f"search_{i}", u_start, y_ref, seq, rec))
     return kept
 
 

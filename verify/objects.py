@@ -28,6 +28,7 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .arm import CORTEX_M4_CC, CORTEX_M4_SIZE, CORTEX_M4_TARGET
 from .cbuild import OPT_FLAGS, CBuildError, run_tool
 
 __all__ = ["ALLOWED_UNDEFINED", "STEP_STACK_LIMIT", "TARGETS", "ObjectTarget", "ObjectReport", "check_objects"]
@@ -51,9 +52,7 @@ class ObjectTarget:
 
 TARGETS = {
     "host": ObjectTarget("host", "cc", "nm", "size", OPT_FLAGS),
-    "cortex-m4f": ObjectTarget("cortex-m4f", "arm-none-eabi-gcc", "arm-none-eabi-nm", "arm-none-eabi-size",
-                               ("-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-Os",
-                                "-std=c99", "-ffp-contract=off")),
+    "cortex-m4f": ObjectTarget("cortex-m4f", CORTEX_M4_CC, "arm-none-eabi-nm", CORTEX_M4_SIZE, CORTEX_M4_TARGET),
 }
 
 

@@ -61,7 +61,7 @@ from pathlib import Path
 import numpy as np
 
 from .arm import (RUNNER_SOURCE, RunnerError, RunnerOutputs, ToolNotFoundError, _check_args, _is_buffered,
-                  decode_outputs, encode_stimulus, first_mismatch)
+                  _run_runner, encode_stimulus, first_mismatch)
 from .cbuild import STRICT_FLAGS, CBuildError, run_tool
 
 __all__ = [
@@ -446,16 +446,7 @@ def _build(cc_path: str, cc_id: str, flags: tuple[str, ...], instrumented_link: 
 
 
 def _run(binary: Path, stim: bytes, env: dict[str, str], timeout: float) -> RunnerOutputs:
-    try:
-        proc = subprocess.run([str(binary)], input=stim, capture_output=True, env=env, timeout=timeout)
-    except OSError as exc:
-        raise RunnerError(f"cannot run {binary}: {exc.strerror or exc}") from None
-    except subprocess.TimeoutExpired:
-        raise RunnerError(f"{binary} did not finish within {timeout} s") from None
-    if proc.returncode != 0:
-        err = proc.stderr.decode("utf-8", errors="replace").strip()
-        raise RunnerError(f"{binary} failed with exit status {proc.returncode}: {err}")
-    return decode_outputs(proc.stdout)
+    return _run_runner([str(binary)], stim, timeout, env)
 
 
 def _clean_env() -> dict[str, str]:

@@ -539,21 +539,23 @@ def _coverage(vr: VariantResult, b, twin, md, cfg: Config, runs: dict, probe: Pr
 
     def search(name, u0, y0, seq):
         probe.phase("search", name, len(seq))
-        return cv.record_open_loop(b, twin, seq, u0, y0, name)[1]
+        m, rec = cv.record_open_loop(b, twin, seq, u0, y0, name)
+        if m is not None:  # a disagreement is a failure whether or not the vector adds coverage
+            vr.directed.append((name, len(seq), m))
+        return rec
 
     scale = abs(cfg.compare.step) or 1e-3
     for name, u0, y0, seq in cv.directed_vectors(twin, cfg.model.u0, cfg.model.y0, scale):
         recs.append(record(name, u0, y0, seq))
     if any(m is not None for _, _, m in vr.directed):
         return
-    n_fixed = len(vr.directed)
     kept = cv.search_vectors(twin, md.table, vr.variant.numeric_type, a.u_min, a.u_max, cfg.model.y0, scale,
                              recs, search)
-    # Keep only the search's vectors that added coverage, each run (and compared) once more for the record.
-    del vr.directed[n_fixed:]
-    del vr.directed_seqs[n_fixed:]
-    for name, u0, y0, seq in kept:
-        recs.append(record(name, u0, y0, seq))
+    # The search's vectors that added coverage join the directed ones (already run and compared).
+    for name, u0, y0, seq, rec in kept:
+        vr.directed.append((name, len(seq), None))
+        vr.directed_seqs.append((name, u0, y0, seq))
+        recs.append(rec)
     probe.phase("coverage", "tables and paths", sum(r.outputs.size for r in recs))
     vr.coverage = cv.table_coverage(md.table, vr.variant.numeric_type, a.u_min, a.u_max, recs)
     vr.paths_seen, vr.paths_missed = cv.status_coverage(

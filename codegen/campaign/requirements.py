@@ -400,7 +400,7 @@ def _per_scenario(rep: RequirementsReport) -> list[str]:
 
 def requirements_markdown(rep: RequirementsReport) -> str:
     """requirements.md: what ran, the verdict table, the summary, then each controller's rows in detail."""
-    val, spec = rep.validation, rep.spec
+    val = rep.validation
     where = ("physical simulator of the design config's plant, identified design" if val.plant_kind == "physical"
              else "ARX model of the design config (no physical simulator: no plant spread)")
     lines = [

@@ -37,9 +37,9 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from ..arm import (_CI_EDGE, _SU_LINE, RunnerError, SectionSizes, StepFigures, ToolNotFoundError, _check_args,
+from ..arm import (RUNNER_SOURCE, _CI_EDGE, _SU_LINE, RunnerError, SectionSizes, StepFigures, ToolNotFoundError, _check_args,
                    _is_buffered, _parse_size_a, _tool_id)
-from ..cbuild import STRICT_FLAGS, build_output, run_tool
+from ..cbuild import OPT_FLAGS, STRICT_FLAGS, build_output, run_tool
 from .targets import Target, get_target
 
 __all__ = [
@@ -57,7 +57,6 @@ __all__ = [
 ]
 
 HERE = Path(__file__).resolve().parent
-RUNNER_SOURCE = HERE.parent / "runner" / "runner.c"
 STARTUP_SOURCE = HERE / "startup.c"
 PROBE_SOURCE = HERE / "probe.c"
 LINKER_TEMPLATE = HERE / "link.ld.in"
@@ -73,7 +72,7 @@ BARE_SIZE = "arm-none-eabi-size"
 QEMU_SYSTEM_ARM = "qemu-system-arm"
 HOST_CC = "gcc"
 
-PIL_OPT_FLAGS = ("-O2", "-std=c99", "-ffp-contract=off")
+PIL_OPT_FLAGS = OPT_FLAGS  # the host and ARMv7 builds' optimisation and float flags
 SPECS = ("--specs=nano.specs", "--specs=rdimon.specs")
 REPORT_FLAGS = ("-fstack-usage", "-fcallgraph-info=su")
 PLUGIN_FLAGS = ("-O2", "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-shared", "-fPIC",
