@@ -599,14 +599,22 @@ def load_dbc(path: str | Path) -> tuple[CanMessage, ...]:
     """
     import cantools  # deferred: only DBC users pay for the import
 
+    from .inputs import InputError, read_text_strict
+    from .limits import limit
+
     path = Path(path)
     try:
-        db = cantools.database.load_file(str(path), database_format="dbc")
-    except OSError as exc:
-        raise CanError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    except (cantools.database.UnsupportedDatabaseFormatError, UnicodeDecodeError) as exc:
+        # UTF-8, strictly (cantools would guess cp1252): a DBC with other bytes is re-saved as UTF-8.
+        text = read_text_strict(path, limit("DBC file"))
+    except InputError as exc:
+        raise CanError(str(exc)) from None
+    try:
+        db = cantools.database.load_string(text, database_format="dbc")
+    except RecursionError:
+        raise CanError(f"{path}: not a valid DBC file: nested too deeply") from None
+    except Exception as exc:  # noqa: BLE001 - a third-party parser on untrusted input: any failure is bad input
         # cantools' messages can span lines; a CLI error is one line.
-        detail = " ".join(str(exc).split())
+        detail = " ".join(str(exc).split())[:300] or type(exc).__name__
         raise CanError(f"{path}: not a valid DBC file: {detail}") from None
     if not db.messages:
         raise CanError(f"{path}: holds no messages")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from pathlib import Path
 
 from . import __version__
@@ -15,13 +16,18 @@ __all__ = ["main"]
 EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
 
 
+_said: set[str] = set()  # warnings already given in this run
+
+
 def _warn(msg: str) -> None:
-    print(f"codegen: warning: {msg}", file=sys.stderr)
+    if msg not in _said:
+        _said.add(msg)
+        print(f"codegen: warning: {msg}", file=sys.stderr)
 
 
-def _load(args):
-    cfg = load_config(args.config)
-    for msg in cfg.plant.omega_warnings():
+def _load(args, path=None):
+    cfg = load_config(path or args.config)
+    for msg in cfg.notes:
         _warn(msg)
     return cfg
 
@@ -111,7 +117,7 @@ def cmd_tune(args) -> int:
 
     cfg = _load(args)
     ident = args.identified or identified_path(args.config, cfg)
-    design = load_config(ident)
+    design = _load(args, ident)
     check_validation(cfg, design)
     out = args.out or ident
     bars: dict[str, _Progress] = {}
@@ -151,7 +157,7 @@ def cmd_compare(args) -> int:
     ident = args.identified or identified_path(args.config, cfg)
     identified, skipped = None, None
     if args.identified is not None or ident.exists():
-        identified = load_config(ident)
+        identified = _load(args, ident)
     else:
         skipped = f"{ident} not found; run codegen identify"
         _warn(f"physical simulator skipped: {skipped}")
@@ -200,9 +206,11 @@ def cmd_can_bound(args) -> int:
     import tomllib
 
     from .can import default_can_spec, delay_bounds, format_bounds, parse_can_table
+    from .inputs import read_text_strict
+    from .limits import limit
 
     cfg = _load(args)
-    data = tomllib.loads(Path(args.config).read_text(encoding="utf-8"))
+    data = tomllib.loads(read_text_strict(args.config, limit("config file")))
     if "can" in data:
         spec = parse_can_table(data["can"], str(args.config), base_dir=Path(args.config).parent)
         print(f"message set: [can] of {args.config}")
@@ -242,7 +250,12 @@ def cmd_verify(args) -> int:
 
     from .files import write_files_atomic
 
+    from .limits import check_flag
+
     cfg = _load(args)
+    if args.long < 0:
+        raise CodegenError(f"--long: must be >= 0 samples (got {args.long})")
+    check_flag("--long", args.long, "verify --long")
     if args.long < 100_000:
         _warn(f"--long {args.long}: the long run is shorter than the 100,000 samples the verification asks for")
     targets = None if args.target is None else tuple(t.strip() for t in args.target.split(",") if t.strip())
@@ -333,14 +346,31 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``codegen`` console script; returns the exit status."""
     args = _parser().parse_args(argv)
-    try:
-        return args.func(args)
-    except (CodegenError, OSError) as exc:
-        # Domain errors (ConfigError, DesignError, ...) share CodegenError;
-        # file and compiler errors are OSError. One line, no traceback; any
-        # other exception is a bug and keeps its traceback.
-        print(f"codegen: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+    _said.clear()
+    with warnings.catch_warnings():
+        # Floating-point warnings of numpy: every result is checked for finiteness where it matters,
+        # so they add nothing but lines. Any other warning is said in one line.
+        warnings.simplefilter("ignore", RuntimeWarning)
+        warnings.showwarning = _show_warning
+        try:
+            return args.func(args)
+        except (CodegenError, OSError) as exc:
+            # Domain errors (ConfigError, DesignError, ...) share CodegenError;
+            # file and compiler errors are OSError. One line, no traceback; any
+            # other exception is a bug and keeps its traceback.
+            print(f"codegen: error: {_one_line(exc)}", file=sys.stderr)
+            return EXIT_USAGE
+        except MemoryError:
+            print("codegen: error: out of memory; reduce the sizes (README, Limits)", file=sys.stderr)
+            return EXIT_USAGE
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    _warn(" ".join(str(message).split()))
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -17,6 +17,7 @@ from .config import Config
 from .controllers import TAU_MAX, GpcController, PiController, SmithPredictor
 from .delays import design_method
 from .errors import CodegenError
+from .limits import check_flag, check_run_samples
 from .network import BatchMeasurementBuffer, Realisation, realise
 
 __all__ = [
@@ -605,6 +606,8 @@ def check_options(cfg: Config, runs, scenario) -> tuple[int, str]:
         ok = False
     if not ok:
         raise CompareError(f"--runs: must be an integer >= 1 (got {runs!r})")
+    check_flag("--runs", int(runs), "compare.runs, --runs")
+    check_run_samples(cfg.source, "--runs", int(runs), cfg.compare.duration, cfg.T)
     kind = cfg.compare.scenario if scenario is None else scenario
     if kind not in SCENARIOS:
         raise CompareError(f"--scenario: must be one of {', '.join(SCENARIOS)} (got {kind!r})")

@@ -18,6 +18,9 @@ from pathlib import Path
 from typing import Any
 
 from .errors import CodegenError
+from .inputs import InputError, read_text_strict
+from .limits import LimitError, check_config_limits, check_nesting, limit
+from .required import missing_required
 
 __all__ = [
     "ConfigError",
@@ -155,6 +158,17 @@ class PlantParams:
                 self.beta_e * self.K_ce / self.omega_3,
             )
         return (self.V_C, self.V_D, self.V_t)
+
+    def omega_notes(self, rel_tol: float = 0.01) -> tuple[str, ...]:
+        """The Table 1 inconsistency in one line (empty when the listed ω agree with their definitions)."""
+        listed = (self.omega_1, self.omega_2, self.omega_3)
+        bad = [(i + 1, lst, der) for i, (lst, der) in enumerate(zip(listed, self.derived_omegas()))
+               if abs(lst - der) > rel_tol * abs(der)]
+        if not bad:
+            return ()
+        parts = ", ".join(f"omega_{i} {lst:.3g} vs {der:.3g} rad/s" for i, lst, der in bad)
+        return (f"plant: the listed break frequencies disagree with their definitions ({parts}); using the "
+                f"{self.omega_source} values; set plant.omega_source to choose and silence this",)
 
     def omega_warnings(self, rel_tol: float = 0.01) -> list[str]:
         """One message per listed break frequency that disagrees with its definition."""
@@ -402,6 +416,8 @@ class Config:
     tune: TuneSpec = field(default_factory=TuneSpec)
     network: Any = None
     source: str = "<config>"
+    # One-line warnings about the config itself (the Table 1 ω inconsistency), said once per run.
+    notes: tuple[str, ...] = ()
 
 
 # --- parsing ---------------------------------------------------------------
@@ -476,6 +492,9 @@ def parse_config(data: dict, source: str = "<config>") -> Config:
         On the first field that is unknown, of the wrong type or out of range.
     """
     where = source
+    missing = missing_required(data)
+    if missing:
+        raise ConfigError(f"{where}: {missing}")
     known = {"plant", "sampling", "model", "identification", "gpc", "actuator", "codegen", "simulate",
              "pi", "compare", "network", "can", "requirements", "tune"}
     for key in data:
@@ -505,6 +524,12 @@ def parse_config(data: dict, source: str = "<config>") -> Config:
         source=source,
     )
     _check_ranges(cfg, where)
+    try:
+        check_config_limits(cfg, where)
+    except LimitError as exc:
+        raise ConfigError(str(exc)) from None
+    if "omega_source" not in _table(data, "plant"):
+        cfg = dataclasses.replace(cfg, notes=cfg.plant.omega_notes())
     from .network import NetworkError, parse_network_table
 
     base = Path(source).parent if source != "<config>" else Path(".")
@@ -601,7 +626,6 @@ def _check_ranges(cfg: Config, where: str) -> None:
     need(g.d_min >= 0, "gpc.d_min", f"must be >= 0 (got {g.d_min})")
     need(g.d_max >= g.d_min, "gpc.d_max",
          f"delay range is empty: d_max = {g.d_max} < d_min = {g.d_min}")
-    need(g.d_max <= 100_000, "gpc.d_max", f"must be <= 100000 (got {g.d_max})")
     need(g.hc >= 1, "gpc.hc", f"must be >= 1 (got {g.hc})")
     need(g.hi_after_delay >= 1, "gpc.hi_after_delay", f"must be >= 1 (got {g.hi_after_delay})")
     need(g.hp_after_delay >= g.hi_after_delay, "gpc.hp_after_delay",
@@ -618,13 +642,11 @@ def _check_ranges(cfg: Config, where: str) -> None:
          f"must be \"message\" or \"age\" (got {g.schedule_tau!r})")
     need(g.horizon_rule in ("paper", "free"), "gpc.horizon_rule",
          f"must be \"paper\" or \"free\" (got {g.horizon_rule!r})")
-    need(g.hc <= 1000 and g.hp_after_delay <= 10_000, "gpc.hp_after_delay" if g.hc <= 1000 else "gpc.hc",
-         f"horizons must be at most hc = 1000, hp_after_delay = 10000 (got {g.hc}, {g.hp_after_delay})")
     _check_t_filter(g.t_filter, where)
     need(g.buffer_delay == -1 or 0 <= g.buffer_delay <= 1000, "gpc.buffer_delay",
          f"must be in 0..1000, or -1 for the network's sensor delay bound (got {g.buffer_delay})")
-    need(g.buffered_design_delay == -1 or 0 <= g.buffered_design_delay <= 100_000, "gpc.buffered_design_delay",
-         f"must be in 0..100000, or -1 for the automatic rule (got {g.buffered_design_delay})")
+    need(g.buffered_design_delay >= -1, "gpc.buffered_design_delay",
+         f"must be >= 0, or -1 for the automatic rule (got {g.buffered_design_delay})")
     need(g.lambda_buffered >= 0 or g.lambda_buffered == -1.0, "gpc.lambda_buffered",
          f"must be >= 0, or omitted to use gpc.lambda (got {g.lambda_buffered!r})")
 
@@ -681,6 +703,20 @@ def _check_ranges(cfg: Config, where: str) -> None:
 
     a = cfg.actuator
     need(a.u_max > a.u_min, "actuator.u_max", f"must exceed actuator.u_min (got {a.u_max!r} <= {a.u_min!r})")
+    if cfg.codegen.numeric_type == "float32":
+        for key in ("u_min", "u_max"):
+            v = getattr(a, key)
+            need(abs(v) <= _FLOAT32_MAX, f"actuator.{key}",
+                 f"{v!r} is outside float32's finite range (codegen.numeric_type = \"float32\")")
+    for key, v in (("model.u0", m.u0), ("identification.u0", ident.u0), ("simulate.u_initial", cfg.simulate.u_initial),
+                   ("simulate.u_final", cfg.simulate.u_final), ("simulate.prbs_low", cfg.simulate.prbs_low),
+                   ("simulate.prbs_high", cfg.simulate.prbs_high)):
+        need(a.u_min <= v <= a.u_max, key,
+             f"{v!r} V is outside the actuator range [{a.u_min!r}, {a.u_max!r}] V")
+    need(a.u_min <= ident.u0 - ident.amplitude and ident.u0 + ident.amplitude <= a.u_max,
+         "identification.amplitude",
+         f"the PRBS levels {ident.u0 - ident.amplitude:g}..{ident.u0 + ident.amplitude:g} V leave the actuator "
+         f"range [{a.u_min!r}, {a.u_max!r}] V")
 
     c = cfg.codegen
     need(c.method in METHODS, "codegen.method",
@@ -700,6 +736,8 @@ def _check_ranges(cfg: Config, where: str) -> None:
     need(s.bit_hold >= 1, "simulate.bit_hold", f"must be >= 1 (got {s.bit_hold})")
     need(s.input != "csv" or s.csv != "", "simulate.csv", "must name a file when simulate.input = \"csv\"")
 
+
+_FLOAT32_MAX = 3.4028234663852886e38
 
 # Listed in Table 1 but not read by the simulator (the ω are derived, the area gradient is inside K_q).
 _NO_EFFECT = frozenset({"omega_1", "omega_2", "omega_3", "w"})
@@ -747,15 +785,19 @@ def load_config(path: str | Path) -> Config:
     """
     path = Path(path)
     try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read: {exc.strerror or exc}") from None
+        text = read_text_strict(path, limit("config file"))
+    except InputError as exc:
+        raise ConfigError(str(exc)) from None
     try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise ConfigError(f"{path}: not UTF-8 text") from None
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{path}: document: nested deeper than {limit('TOML nesting')} levels") from None
+    try:
+        check_nesting(data, str(path))
+    except LimitError as exc:
+        raise ConfigError(str(exc)) from None
     return parse_config(data, source=str(path))
 
 

@@ -9,6 +9,7 @@ import numpy as np
 
 from .config import Config
 from .controllers import GpcController, RstTable, round_half_up_ratio
+from .errors import in_config
 from .gpc import DelayDesign, DesignError, design_delay, design_table
 
 __all__ = ["METHODS", "PAPER_METHODS", "MethodDesign", "average_delay", "b_tilde", "buffer_settings",
@@ -84,8 +85,26 @@ def _lam(cfg: Config, method: str) -> float:
     return cfg.gpc.lam if per < 0 else per
 
 
+_LAMBDA_KEYS = {"average": "lambda_average", "identification": "lambda_identification",
+                "gain_scheduled": "lambda_scheduled", "buffered": "lambda_buffered"}
+
+
 def design_method(cfg: Config, method: str, check: bool = True, analyse: bool = True) -> MethodDesign:
-    """Design one method's RST rows from ``cfg`` (λ per method where the config sets one)."""
+    """Design one method's RST rows from ``cfg`` (λ per method where the config sets one).
+
+    Raises
+    ------
+    DesignError
+        ``FILE: FIELD: reason``, the field being the one whose value fails
+        (the method's λ field when it sets one).
+    """
+    key = _LAMBDA_KEYS.get(method, "")
+    rename = {"gpc.lambda": f"gpc.{key}"} if key and getattr(cfg.gpc, key, -1.0) >= 0 else None
+    with in_config(cfg.source, rename):
+        return _design_method(cfg, method, check, analyse)
+
+
+def _design_method(cfg: Config, method: str, check: bool, analyse: bool) -> MethodDesign:
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r} (expected one of {', '.join(METHODS)})")
     g, m = cfg.gpc, cfg.model

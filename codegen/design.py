@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 from . import __version__
 from .config import Config
+from .errors import in_config
 from .gpc import DelayDesign, design_table
 
 __all__ = ["Design", "build_design", "design_to_dict", "design_to_json"]
@@ -53,7 +54,8 @@ def build_design(cfg: Config, check: bool = True) -> Design:
         the delay and the poles outside the unit circle).
     """
     g, m = cfg.gpc, cfg.model
-    rows = design_table(m.A, m.B, g, cfg.T, check=check)
+    with in_config(cfg.source):
+        rows = design_table(m.A, m.B, g, cfg.T, check=check)
     return Design(
         A=m.A, B=m.B, T=cfg.T, d_min=g.d_min, d_max=g.d_max, lam=g.lam, hc=g.hc,
         hi_after_delay=g.hi_after_delay, hp_after_delay=g.hp_after_delay,

@@ -1,12 +1,27 @@
-"""Atomic, all-or-nothing writing of output files."""
+"""Atomic, all-or-nothing writing of output files and output folders.
+
+A set of files is written into a fresh staging folder beside the target
+folder, each file fsynced; the user's other files in the target are
+hard-linked into the stage (they stay the same files), then stage and target
+are exchanged in one ``renameat2(RENAME_EXCHANGE)`` and the old set is
+removed. A crash at any point leaves the old set or the new set in the
+target; a failed write leaves the old set and removes the stage. A stage
+left by a killed run (its process gone) is removed by the next write there.
+"""
 
 from __future__ import annotations
 
+import ctypes
+import errno
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
-__all__ = ["OutputError", "write_files_atomic", "write_text_atomic"]
+__all__ = ["OutputError", "write_files_atomic", "write_text_atomic", "write_folder_atomic"]
+
+_AT_FDCWD = -100
+_RENAME_EXCHANGE = 2
 
 
 class OutputError(OSError):
@@ -16,38 +31,207 @@ class OutputError(OSError):
 def write_files_atomic(files: dict[Path, bytes | str]) -> None:
     """Write every file or none.
 
-    Each file is first written to a temporary file in its target folder
-    (so the final rename stays on one file system), then all are renamed
-    into place. A failure before the renames removes the temporaries and
-    leaves every existing file as it was.
+    One file is written to a temporary file beside it and renamed into
+    place. Several files are one set: they are written with
+    :func:`write_folder_atomic` into the deepest folder that holds them all.
+
+    Raises
+    ------
+    OutputError
+        When a file cannot be written; every existing file is as it was.
     """
-    staged: list[tuple[str, Path]] = []
+    paths = {Path(p): data for p, data in files.items()}
+    if len(paths) == 1:
+        (path, data), = paths.items()
+        _write_one(path, _blob(data))
+        return
+    root = Path(os.path.commonpath([str(p.absolute().parent) for p in paths]))
+    write_folder_atomic(root, {p.absolute().relative_to(root): data for p, data in paths.items()})
+
+
+def write_text_atomic(path: Path | str, text: str) -> None:
+    """Write one text file atomically."""
+    _write_one(Path(path), text.encode("utf-8"))
+
+
+def write_folder_atomic(folder: Path | str, files: dict[Path | str, bytes | str]) -> None:
+    """Replace the files ``files`` (paths relative to ``folder``) as one set, keeping the folder's other files.
+
+    Raises
+    ------
+    OutputError
+        When the folder cannot be replaced (not a folder, holds the current
+        folder, not writable); the old set stays and no staging folder is left.
+    """
+    root = Path(folder).absolute()
+    rel = {Path(p): _blob(d) for p, d in files.items()}
+    for p in rel:
+        if p.is_absolute() or ".." in p.parts or not p.parts:
+            raise OutputError(f"{root / p}: outside the output folder {root}")
+    if os.path.lexists(root) and not root.is_dir():
+        raise OutputError(f"{root}: exists and is not a folder")
+    cwd = Path.cwd().absolute()
+    if root == cwd or root in cwd.parents:
+        raise OutputError(f"{folder}: holds the current folder, which cannot be replaced as a whole; "
+                          f"name an output folder of its own")
+    root = root.resolve()  # a symlinked output folder: replace the folder it points to
     try:
-        for path, data in files.items():
-            path = Path(path)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            blob = data.encode("utf-8") if isinstance(data, str) else data
-            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-            staged.append((tmp, path))
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(blob)
-                fh.flush()
-                os.fsync(fh.fileno())
+        root.parent.mkdir(parents=True, exist_ok=True)
+        _remove_dead_stages(root)
+        stage = Path(tempfile.mkdtemp(prefix=f".{root.name}.{os.getpid()}.", suffix=".stage", dir=root.parent))
     except OSError as exc:
-        for tmp, _ in staged:
+        raise _output_error(exc) from None
+    try:
+        existed = root.is_dir()
+        if existed:
+            _link_others(root, stage, set(rel))
+            shutil.copystat(root, stage)
+        else:
+            os.chmod(stage, 0o777 & ~_umask())
+        for p, blob in rel.items():
+            target = stage / p
+            target.parent.mkdir(parents=True, exist_ok=True)
+            _write_synced(target, blob)
+        _fsync_dir(stage)
+        if existed:
+            _exchange(stage, root)
+            shutil.rmtree(stage, ignore_errors=True)  # now the old set
+        else:
+            os.rename(stage, root)
+        _fsync_dir(root.parent)
+    except OSError as exc:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise _output_error(exc) from None
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise
+
+
+def _blob(data: bytes | str) -> bytes:
+    return data.encode("utf-8") if isinstance(data, str) else data
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _output_error(exc: OSError) -> OutputError:
+    return OutputError(f"cannot write {exc.filename or 'output'}: {exc.strerror or exc}")
+
+
+def _write_synced(path: Path, blob: bytes) -> None:
+    with open(path, "wb") as fh:
+        fh.write(blob)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.chmod(path, 0o666 & ~_umask())
+
+
+def _write_one(path: Path, blob: bytes) -> None:
+    if path.is_dir():
+        raise OutputError(f"cannot write {path}: is a folder")
+    tmp = None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(blob)
+            fh.flush()
+            os.fsync(fh.fileno())
+        # mkstemp creates 0600 files; give them the mode a plain open() would.
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    except OSError as exc:
+        if tmp is not None:
             try:
                 os.unlink(tmp)
             except OSError:
                 pass
-        raise OutputError(f"cannot write {exc.filename or 'output'}: {exc.strerror or exc}") from None
-    # mkstemp creates 0600 files; give them the mode a plain open() would.
-    umask = os.umask(0)
-    os.umask(umask)
-    for tmp, path in staged:
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
+        raise _output_error(exc) from None
 
 
-def write_text_atomic(path: Path | str, text: str) -> None:
-    """Write one text file atomically (see :func:`write_files_atomic`)."""
-    write_files_atomic({Path(path): text})
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _link_others(root: Path, stage: Path, new: set[Path]) -> None:
+    """Hard-link (else copy) every file of ``root`` that the new set does not replace into ``stage``."""
+    for dirpath, dirnames, filenames in os.walk(root):
+        here = Path(dirpath)
+        rel_dir = here.relative_to(root)
+        for d in dirnames:
+            src = here / d
+            dst = stage / rel_dir / d
+            if src.is_symlink():
+                os.symlink(os.readlink(src), dst)
+            else:
+                dst.mkdir()
+                shutil.copystat(src, dst)
+        dirnames[:] = [d for d in dirnames if not (here / d).is_symlink()]
+        for name in filenames:
+            rel = rel_dir / name
+            if rel in new:
+                continue
+            src, dst = here / name, stage / rel
+            if src.is_symlink():
+                os.symlink(os.readlink(src), dst)
+                continue
+            try:
+                os.link(src, dst)
+            except OSError:
+                shutil.copy2(src, dst)
+
+
+def _exchange(a: Path, b: Path) -> None:
+    """Swap two folders in one step (Linux renameat2); elsewhere two renames with a rollback."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    fn = getattr(libc, "renameat2", None)
+    if fn is not None:
+        if fn(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+            return
+        err = ctypes.get_errno()
+        if err not in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP):
+            raise OSError(err, os.strerror(err), str(b))
+    # No atomic exchange on this system: a short window without the folder, the old set kept aside.
+    aside = a.with_name(a.name + ".old")
+    os.rename(b, aside)
+    try:
+        os.rename(a, b)
+    except OSError:
+        os.rename(aside, b)
+        raise
+    os.rename(aside, a)
+
+
+def _remove_dead_stages(root: Path) -> None:
+    """Remove staging folders of ``root`` whose process has ended (a run killed before it cleaned up)."""
+    prefix = f".{root.name}."
+    for entry in root.parent.iterdir():
+        name = entry.name
+        if not (name.startswith(prefix) and (name.endswith(".stage") or name.endswith(".stage.old"))):
+            continue
+        pid_text = name[len(prefix):].split(".", 1)[0]
+        if not pid_text.isdigit() or _alive(int(pid_text)):
+            continue
+        if name.endswith(".stage.old") and not os.path.lexists(root):
+            os.rename(entry, root)  # killed inside the fallback exchange: put the old set back
+            continue
+        shutil.rmtree(entry, ignore_errors=True)
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True

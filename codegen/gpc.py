@@ -164,11 +164,11 @@ def _model(A: Sequence[float], B: Sequence[float]) -> tuple[np.ndarray, np.ndarr
     A = np.asarray(A, dtype=float).ravel()
     B = np.asarray(B, dtype=float).ravel()
     if A.size < 1 or A[0] != 1.0:
-        raise DesignError(f"A must be monic (A[0] = 1), got {A.tolist()!r}")
+        raise DesignError(f"A must be monic (A[0] = 1), got {A.tolist()!r}", field="model.A")
     if B.size < 1 or not np.any(B != 0.0):
-        raise DesignError(f"B must have a non-zero coefficient, got {B.tolist()!r}")
+        raise DesignError(f"B must have a non-zero coefficient, got {B.tolist()!r}", field="model.B")
     if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
-        raise DesignError("A and B must hold finite numbers")
+        raise DesignError("A and B must hold finite numbers", field="model.A")
     return A, B
 
 
@@ -176,34 +176,34 @@ def _t_filter(t: Sequence[float]) -> np.ndarray:
     """The T-filter as an array: monic, finite, its roots strictly inside the unit circle."""
     t = np.asarray(t, dtype=float).ravel()
     if t.size < 1 or t[0] != 1.0:
-        raise DesignError(f"t_filter must be monic (t_filter[0] = 1), got {t.tolist()!r}")
+        raise DesignError(f"t_filter must be monic (t_filter[0] = 1), got {t.tolist()!r}", field="gpc.t_filter")
     if not np.all(np.isfinite(t)):
-        raise DesignError("t_filter must hold finite numbers")
+        raise DesignError("t_filter must hold finite numbers", field="gpc.t_filter")
     if t.size > 1:
         rho = float(np.max(np.abs(np.roots(t))))
         if not rho < 1.0:
             # y/T and Δu/T must be stable filters; the roots of T are closed-loop poles.
             raise DesignError(
-                f"t_filter roots must lie inside the unit circle (largest |root| {rho:.6g})")
+                f"t_filter roots must lie inside the unit circle (largest |root| {rho:.6g})", field="gpc.t_filter")
     return t
 
 
 def _check_horizons(hc: int, hi_after_delay: int, hp_after_delay: int, lam: float,
                     alpha: float) -> None:
     if int(hc) != hc or hc < 1:
-        raise DesignError(f"hc must be an integer >= 1, got {hc!r}")
+        raise DesignError(f"hc must be an integer >= 1, got {hc!r}", field="gpc.hc")
     if int(hi_after_delay) != hi_after_delay or hi_after_delay < 1:
         # j >= d + 1 is the first output the current Δu(k) can reach.
-        raise DesignError(f"hi_after_delay must be an integer >= 1, got {hi_after_delay!r}")
+        raise DesignError(f"hi_after_delay must be an integer >= 1, got {hi_after_delay!r}", field="gpc.hi_after_delay")
     if int(hp_after_delay) != hp_after_delay or hp_after_delay < hi_after_delay:
         raise DesignError(
             f"hp_after_delay must be an integer >= hi_after_delay = {hi_after_delay}, "
-            f"got {hp_after_delay!r}"
+            f"got {hp_after_delay!r}", field="gpc.hp_after_delay"
         )
     if not (math.isfinite(lam) and lam >= 0.0):
-        raise DesignError(f"lambda must be finite and >= 0, got {lam!r}")
+        raise DesignError(f"lambda must be finite and >= 0, got {lam!r}", field="gpc.lambda")
     if not (0.0 <= alpha < 1.0):
-        raise DesignError(f"alpha must be in [0, 1), got {alpha!r}")
+        raise DesignError(f"alpha must be in [0, 1), got {alpha!r}", field="gpc.reference_alpha")
 
 
 # --- the recursions ------------------------------------------------------------
@@ -286,12 +286,12 @@ def _shared(A: np.ndarray, B: np.ndarray, hc: int, hi_after_delay: int, hp_after
             G[r, m] = g[jr - 1 - m]
     M = G.T @ G + lam * np.eye(hc)
     if not np.all(np.isfinite(M)):
-        raise DesignError("the prediction matrix G is not finite (model series diverged)")
+        raise DesignError("the prediction matrix G is not finite (model series diverged)", field="model.A")
     cond = np.linalg.cond(M)
     if not cond < _MAX_COND:
         raise DesignError(
             f"lambda={lam:g}: GᵀG + λI is singular (condition number {cond:.3g}); "
-            f"increase lambda or reduce hc = {hc}"
+            f"increase lambda or reduce hc = {hc}", field="gpc.lambda"
         )
     gamma = np.linalg.solve(M, G.T)[0]
     return _Shared(e=e, g=g, F=F, G=G, gamma=gamma, ja=ja)
@@ -303,7 +303,7 @@ def _designs(A: np.ndarray, B: np.ndarray, d_lo: int, d_hi: int, hc: int, hi_aft
     """The designs for d = d_lo..d_hi, sharing the work across delays."""
     _check_horizons(hc, hi_after_delay, hp_after_delay, lam, alpha)
     if int(d_lo) != d_lo or d_lo < 0 or int(d_hi) != d_hi or d_hi < d_lo:
-        raise DesignError(f"delays must satisfy 0 <= d_min <= d_max, got {d_lo!r}..{d_hi!r}")
+        raise DesignError(f"delays must satisfy 0 <= d_min <= d_max, got {d_lo!r}..{d_hi!r}", field="gpc.d_max")
     d_lo, d_hi, hc = int(d_lo), int(d_hi), int(hc)
     hi_after_delay, hp_after_delay = int(hi_after_delay), int(hp_after_delay)
     lam, alpha = float(lam), float(alpha)
@@ -351,7 +351,7 @@ def _designs(A: np.ndarray, B: np.ndarray, d_lo: int, d_hi: int, hc: int, hi_aft
         Rpre = Rpre + gamma[r] * sh.g[jr:jr + d_hi]
 
     if not (np.all(np.isfinite(S)) and np.all(np.isfinite(Rpre)) and np.all(np.isfinite(Rtail))):
-        raise DesignError("the design is not finite (the model series diverged over the delays)")
+        raise DesignError("the design is not finite (the model series diverged over the delays)", field="model.A")
 
     G_t = tuple(tuple(row) for row in sh.G.tolist())
     gamma_t = tuple(gamma)
@@ -417,7 +417,7 @@ def _designs_filtered(A: np.ndarray, B: np.ndarray, Tf: np.ndarray, sh: _Shared,
             F_rows.append(tuple(FT[j].tolist()))
             H_rows.append(tuple(Gam.tolist()))
         if not (np.all(np.isfinite(S)) and np.all(np.isfinite(Rt)) and math.isfinite(Tr)):
-            raise DesignError("the design is not finite (the model series diverged over the delays)")
+            raise DesignError("the design is not finite (the model series diverged over the delays)", field="model.A")
         R = np.zeros(n_h + 1)
         R[:nt + 1] = Tf
         R[1:] = R[1:] + Rt
@@ -749,7 +749,7 @@ def _analysed(A: np.ndarray, B: np.ndarray, row: DelayDesign, T_s: float,
         bad = ", ".join(_fmt_pole(complex(p)) for p in poles if abs(p) >= 1.0)
         raise DesignError(
             f"d={row.d}, lambda={row.lam:g}: closed loop unstable, poles outside the unit "
-            f"circle: {bad} (spectral radius {rho:.6g})"
+            f"circle: {bad} (spectral radius {rho:.6g})", field="gpc.lambda"
         )
     gm, pm = _margins(A, B, row.d, row.R, row.S)
     return dataclasses.replace(
@@ -895,7 +895,7 @@ def closed_loop_arx(A: Sequence[float], B: Sequence[float], d: int, design: Dela
         A1 = sum(a)
         if A1 == 0.0:
             if u0 != 0.0:
-                raise DesignError("an integrating plant is not at rest with u0 != 0; give y0")
+                raise DesignError("an integrating plant is not at rest with u0 != 0; give y0", field="model.y0")
             y0 = 0.0
         else:
             y0 = sum(b) / A1 * u0

@@ -11,6 +11,8 @@ from typing import Any
 import numpy as np
 
 from .errors import CodegenError
+from .inputs import read_text_strict
+from .limits import limit
 
 __all__ = [
     "NetworkError",
@@ -129,10 +131,7 @@ def newest_received(delay: np.ndarray, lost: np.ndarray) -> np.ndarray:
 
 def read_trace(path: Path) -> tuple[tuple[int, ...], tuple[int, ...]]:
     """Read a CSV of measured delays ``sc, ca`` (integer samples, header optional)."""
-    try:
-        text = Path(path).read_text()
-    except OSError as exc:
-        raise NetworkError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    text = read_text_strict(path, limit("delay trace, input CSV"))
     sc, ca = [], []
     for lineno, row in enumerate(csv.reader(io.StringIO(text)), start=1):
         if not row or row[0].strip().startswith("#"):
@@ -147,6 +146,9 @@ def read_trace(path: Path) -> tuple[tuple[int, ...], tuple[int, ...]]:
             raise NetworkError(f"{path}: line {lineno}: delays must be >= 0")
         sc.append(a)
         ca.append(b)
+        if len(sc) > limit("trace entries"):
+            raise NetworkError(f"{path}: line {lineno}: more than {limit('trace entries'):,} delays "
+                               f"(README, Limits)")
     if not sc:
         raise NetworkError(f"{path}: no delays")
     return tuple(sc), tuple(ca)

@@ -11,6 +11,8 @@ import numpy as np
 
 from .config import Config, ConfigError
 from .ident import prbs
+from .inputs import read_text_strict
+from .limits import limit
 from .plant import PlantModel
 from .simulator import Simulator
 
@@ -42,18 +44,18 @@ class OpenLoopRun:
         )
 
 
-def read_input_csv(path: Path, T: float) -> np.ndarray:
+def read_input_csv(path: Path, T: float, value_range: tuple[float, float] | None = None,
+                   unit: str = "V") -> np.ndarray:
     """Read a CSV of (t, value) rows, resampled to T by zero-order hold.
 
     Raises
     ------
     ConfigError
-        When the file is missing, has no numeric rows, or time is not increasing.
+        When the file is missing, has no numeric rows, time is not
+        increasing, a value lies outside ``value_range``, or the resampled
+        input is longer than the simulate limit.
     """
-    try:
-        text = Path(path).read_text()
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    text = read_text_strict(path, limit("delay trace, input CSV"))
     rows = []
     for lineno, row in enumerate(csv.reader(io.StringIO(text)), start=1):
         if not row or row[0].strip().startswith("#"):
@@ -66,8 +68,18 @@ def read_input_csv(path: Path, T: float) -> np.ndarray:
     if len(rows) < 2:
         raise ConfigError(f"{path}: needs at least two rows of 't, value'")
     t, v = np.array(rows).T
-    if np.any(np.diff(t) <= 0) or not np.all(np.isfinite(v)):
+    if not (np.all(np.isfinite(t)) and np.all(np.diff(t) > 0) and np.all(np.isfinite(v))):
         raise ConfigError(f"{path}: time must increase strictly and values must be finite")
+    if value_range is not None:
+        lo, hi = value_range
+        bad = np.flatnonzero((v < lo) | (v > hi))
+        if bad.size:
+            raise ConfigError(f"{path}: row {int(bad[0]) + 1} of data: {v[bad[0]]!r} {unit} is outside the "
+                              f"plant's input range [{lo:g}, {hi:g}] {unit}")
+    n = (t[-1] - t[0]) / T
+    if n > limit("simulate.duration"):
+        raise ConfigError(f"{path}: spans {n:,.0f} samples of T = {T:g} s, over the limit of "
+                          f"{limit('simulate.duration'):,} (README, Limits)")
     grid = np.arange(t[0], t[-1], T)
     idx = np.searchsorted(t, grid + 1e-12 * T, side="right") - 1
     return v[np.clip(idx, 0, v.size - 1)]
@@ -88,7 +100,11 @@ def open_loop_input(cfg: Config, input_kind: str | None = None, csv_path: Path |
     path = csv_path or (Path(cfg.source).parent / s.csv if s.csv else None)
     if path is None:
         raise ConfigError(f"{cfg.source}: simulate.csv: must name a file when simulate.input = \"csv\"")
-    u = read_input_csv(path, cfg.T)
+    a = cfg.actuator
+    # The coil current at rest is u / R, so the voltage range bounds the current too.
+    lo, hi, unit = ((a.u_min, a.u_max, "V") if s.csv_signal == "voltage"
+                    else (a.u_min / cfg.plant.R, a.u_max / cfg.plant.R, "A"))
+    u = read_input_csv(path, cfg.T, (lo, hi), unit)
     return u, s.csv_signal, f"{s.csv_signal} from {path}"
 
 

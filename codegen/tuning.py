@@ -51,7 +51,8 @@ def smallest_lambda_without_overshoot(A, B, d_values, hc: int, hi_after_delay: i
         if _qualifies(A, B, ends, hc, hi_after_delay, hp_after_delay, lam, T_s, limits, n) and \
                 _qualifies(A, B, d_values, hc, hi_after_delay, hp_after_delay, lam, T_s, limits, n):
             return lam
-    raise DesignError(f"no lambda in [{low:g}, {high:g}] gives a stable step without overshoot")
+    raise DesignError(f"no lambda in [{low:g}, {high:g}] gives a stable step without overshoot",
+                      field="gpc.lambda")
 
 
 def _qualifies(A, B, d_values, hc, hi_after_delay, hp_after_delay, lam, T_s, limits, n) -> bool:

@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from codegen.cli import main
+from tools import design_doc
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT / "configs/dq250.toml"
@@ -44,10 +45,18 @@ def test_design_output_is_deterministic(tmp_path):
     assert a.read_bytes() == b.read_bytes()
 
 
-def test_omega_disagreement_is_warned(tmp_path):
+def test_omega_disagreement_is_one_warning_line_unless_omega_source_is_chosen(tmp_path):
+    # The shipped config chooses plant.omega_source: no warning.
     r = run_cli("design", "--out", str(tmp_path / "d.json"))
+    assert r.returncode == 0 and r.stderr == ""
+    implicit = tmp_path / "implicit.toml"
+    implicit.write_text("\n".join(line for line in DEFAULT.read_text().splitlines()
+                                  if not line.startswith("omega_source")))
+    r = run_cli("design", "--config", str(implicit), "--out", str(tmp_path / "d2.json"))
     assert r.returncode == 0
-    assert "warning: plant: listed omega_1" in r.stderr and "omega_3" in r.stderr
+    lines = r.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("codegen: warning: plant: ")
+    assert "omega_1" in lines[0] and "omega_3" in lines[0] and "omega_2" not in lines[0]
 
 
 def test_unstable_design_is_an_error_and_keeps_the_old_file(tmp_path):
@@ -119,9 +128,9 @@ def test_the_identified_config_is_found_next_to_the_config_by_one_rule(tmp_path)
     cfg = load_config(ROOT / "configs" / "dq250.toml")
     assert identified_path(ROOT / "configs" / "dq250.toml", cfg) == ROOT / "configs" / "dq250_identified.toml"
     mine = tmp_path / "sub" / "mine.toml"
-    plain = parse_config({})
+    plain = parse_config(design_doc())
     assert identified_path(mine, plain) == tmp_path / "sub" / "mine_identified.toml"
-    named = parse_config({"compare": {"identified_config": "other.toml"}})
+    named = parse_config(design_doc(compare={"identified_config": "other.toml"}))
     assert identified_path(mine, named) == tmp_path / "sub" / "other.toml"
     ident = load_config(ROOT / "configs" / "dq250_identified.toml")
     assert identified_path(ROOT / "configs" / "dq250_identified.toml", ident) == \

@@ -12,6 +12,7 @@ from codegen.config import (
     load_config,
     parse_config,
 )
+from tools import design_doc
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -29,7 +30,7 @@ def test_default_config_reproduces_the_paper():
 
 
 def test_hc_and_hp_default_from_the_model_order():
-    cfg = parse_config({"model": {"A": [1.0, -0.5], "B": [1.0]}})
+    cfg = parse_config(design_doc(model={"A": [1.0, -0.5], "B": [1.0]}))
     assert cfg.gpc.hc == 2 and cfg.gpc.hp_after_delay == 2
 
 
@@ -48,7 +49,7 @@ def test_omega_warnings_name_omega_1_and_omega_3():
 
 
 def test_listed_omegas_rescale_the_volumes():
-    cfg = parse_config({"plant": {"omega_source": "listed"}})
+    cfg = parse_config(design_doc(plant={"omega_source": "listed"}))
     p = cfg.plant
     vc, vd, vt = p.effective_volumes()
     assert p.beta_e * p.K_1 / vc == pytest.approx(p.omega_1, rel=1e-12)
@@ -68,8 +69,11 @@ BAD = [
     ({"compare": {"spread": {"percent": 60.0}}}, "compare.spread.percent: must be in [0, 50]"),
     ({"compare": {"spread": {"parameters": ["w"]}}}, "compare.spread.parameters: 'w' does not enter"),
     ({"compare": {"spread": {"parameters": []}}}, "compare.spread.parameters: no spread plants"),
-    ({"gpc": {"d_max": 3000}, "network": {"sc_delay": [0, 1200], "ca_delay": [0, 1200]}},
-     "network.sc_delay: the buffered method's automatic d_b = 1200"),
+    ({"gpc": {"d_max": 3000}}, "gpc.d_max: 3000 is over the limit of 1,000 samples"),
+    # 127 rows x (T + 3 S + 127 R) x 4 bytes = 66,548 > 65,536
+    ({"gpc": {"d_max": 126}}, "gpc.d_max: d = 0..126 gives a gain table of at least 66,548 bytes"),
+    ({"actuator": {"u_max": 1e39}}, "actuator.u_max: 1e+39 is outside float32's finite range"),
+    ({"model": {"u0": 50.0}}, "model.u0: 50.0 V is outside the actuator range"),
     ({"tune": {"t_order": [7.0]}}, "tune.t_order: values must be integers in [0, 6]"),
     ({"gpc": {"d_min": 5, "d_max": 2}}, "gpc.d_max: delay range is empty"),
     ({"sampling": {"T": -1e-3}}, "sampling.T: must be > 0"),
@@ -97,7 +101,7 @@ BAD = [
 @pytest.mark.parametrize("data, message", BAD)
 def test_bad_fields_give_one_line_naming_file_and_field(data, message):
     with pytest.raises(ConfigError) as err:
-        parse_config(data, source="bad.toml")
+        parse_config(design_doc(**data), source="bad.toml")
     text = str(err.value)
     assert text.startswith("bad.toml: ")
     assert message in text
@@ -128,6 +132,6 @@ def test_prefix_accepts_identifiers(name):
 
 def test_round_trip_below_the_table_is_rejected():
     with pytest.raises(ConfigError, match="network.sc_delay: round-trip delay down to 0 samples is outside"):
-        parse_config({"gpc": {"d_min": 5, "d_max": 12}}, source="bad.toml")
-    cfg = parse_config({"gpc": {"d_min": 2, "d_max": 12}, "network": {"sc_delay": [1, 6], "ca_delay": [1, 6]}})
+        parse_config(design_doc(gpc={"d_min": 5, "d_max": 12}), source="bad.toml")
+    cfg = parse_config(design_doc(gpc={"d_min": 2, "d_max": 12}, network={"sc_delay": [1, 6], "ca_delay": [1, 6]}))
     assert cfg.network.min_round_trip == 2

@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from codegen.config import ConfigError, parse_config
+from tools import design_doc
 from codegen.network import (
     Link,
     NetworkError,
@@ -178,6 +179,6 @@ def test_bad_network_tables_name_the_field(table, field):
 
 def test_config_reports_network_errors_as_config_errors():
     with pytest.raises(ConfigError, match=r"network\.loss_sc: must be a probability in \[0, 1\)"):
-        parse_config({"network": {"loss_sc": 1.5}}, "c.toml")
-    cfg = parse_config({"network": {"loss_sc": 0.25}}, "c.toml")
+        parse_config(design_doc(network={"loss_sc": 1.5}), "c.toml")
+    cfg = parse_config(design_doc(network={"loss_sc": 0.25}), "c.toml")
     assert cfg.network.loss_sc == 0.25

@@ -5,7 +5,7 @@ import shutil
 
 import pytest
 
-__all__ = ["have_tool", "need_tool"]
+__all__ = ["have_tool", "need_tool", "paper_identified", "design_doc"]
 
 
 def have_tool(name: str) -> bool:
@@ -34,3 +34,22 @@ def paper_identified(path):
     from codegen.config import load_config
 
     return paper_design(load_config(path))
+
+
+def design_doc(**tables):
+    """The required tables of a config (the paper's design) with ``tables`` merged in, for parse_config.
+
+    A config must state the tables and fields that define the design
+    (codegen.required); tests that vary one setting start from these.
+    """
+    doc = {
+        "sampling": {"T": 1e-3},
+        "plant": {},
+        "model": {"A": [1.0, -1.781, 0.8039], "B": [3.312e-5, 1.22e-4]},
+        "gpc": {"d_min": 0, "d_max": 12},
+        "actuator": {"u_min": 0.0, "u_max": 12.0},
+        "codegen": {"method": "gain_scheduled", "numeric_type": "float32"},
+    }
+    for name, body in tables.items():
+        doc[name] = {**doc.get(name, {}), **body}
+    return doc

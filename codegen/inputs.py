@@ -1,0 +1,61 @@
+"""Reading input files: a size cap before any byte is decoded, strict UTF-8, errors that name the line."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .errors import CodegenError
+
+__all__ = ["InputError", "read_capped", "read_text_strict"]
+
+
+class InputError(CodegenError):
+    """An input file cannot be read, is too large, or is not UTF-8 text."""
+
+
+def read_capped(path: str | Path, cap: int) -> bytes:
+    """The bytes of ``path``, at most ``cap`` of them.
+
+    Reads ``cap + 1`` bytes at most, so a device or a growing file
+    (``/dev/zero``) cannot exhaust memory.
+
+    Raises
+    ------
+    InputError
+        When the file cannot be read, is a folder, or holds more than ``cap`` bytes.
+    """
+    p = Path(path)
+    try:
+        with open(p, "rb") as fh:
+            blob = fh.read(cap + 1)
+    except IsADirectoryError:
+        raise InputError(f"{p}: is a folder, not a file") from None
+    except OSError as exc:
+        raise InputError(f"{p}: cannot read: {exc.strerror or exc}") from None
+    if len(blob) > cap:
+        raise InputError(f"{p}: larger than the {_size(cap)} limit for this kind of file")
+    return blob
+
+
+def read_text_strict(path: str | Path, cap: int) -> str:
+    """The text of ``path``: at most ``cap`` bytes of strict UTF-8 (a leading BOM is dropped).
+
+    Raises
+    ------
+    InputError
+        As :func:`read_capped`, and ``FILE: line N: not UTF-8`` at the first bad byte.
+    """
+    blob = read_capped(path, cap)
+    try:
+        text = blob.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = blob.count(b"\n", 0, exc.start) + 1
+        raise InputError(f"{path}: line {line}: not UTF-8 (byte 0x{blob[exc.start]:02x})") from None
+    if "\x00" in text:
+        line = text.count("\n", 0, text.index("\x00")) + 1
+        raise InputError(f"{path}: line {line}: a NUL character; not a text file")
+    return text[1:] if text.startswith("\ufeff") else text
+
+
+def _size(n: int) -> str:
+    return f"{n // (1 << 20)} MiB" if n >= 1 << 20 else f"{n // 1024} KiB"
