@@ -572,6 +572,19 @@ def to_samples(delay: float, T: float) -> int:
 # --- message sets: DBC files and configuration tables ---------------------
 
 
+class _Records:
+    """A logging handler that keeps the messages of warnings and errors."""
+
+    level = 30  # logging.WARNING
+
+    def __init__(self):
+        self.messages: list[str] = []
+
+    def handle(self, record) -> None:
+        if record.levelno >= self.level:
+            self.messages.append(" ".join(record.getMessage().split()))
+
+
 def load_dbc(path: str | Path) -> tuple[CanMessage, ...]:
     """Read a message set from a DBC file with cantools.
 
@@ -608,6 +621,12 @@ def load_dbc(path: str | Path) -> tuple[CanMessage, ...]:
         text = read_text_strict(path, limit("DBC file"))
     except InputError as exc:
         raise CanError(str(exc)) from None
+    import logging
+
+    logger = logging.getLogger("cantools")
+    heard = _Records()
+    logger.addHandler(heard)
+    propagate, logger.propagate = logger.propagate, False  # its warnings become our error, not stderr lines
     try:
         db = cantools.database.load_string(text, database_format="dbc")
     except RecursionError:
@@ -616,6 +635,12 @@ def load_dbc(path: str | Path) -> tuple[CanMessage, ...]:
         # cantools' messages can span lines; a CLI error is one line.
         detail = " ".join(str(exc).split())[:300] or type(exc).__name__
         raise CanError(f"{path}: not a valid DBC file: {detail}") from None
+    finally:
+        logger.removeHandler(heard)
+        logger.propagate = propagate
+    if heard.messages:
+        # e.g. two messages with one identifier: cantools keeps the last and warns.
+        raise CanError(f"{path}: not a valid DBC file: {heard.messages[0]}")
     if not db.messages:
         raise CanError(f"{path}: holds no messages")
     out = []

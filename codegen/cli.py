@@ -33,10 +33,10 @@ def _load(args, path=None):
 
 
 def cmd_design(args) -> int:
+    cfg = _load(args)
     from .design import build_design, design_to_json
     from .files import write_text_atomic
 
-    cfg = _load(args)
     design = build_design(cfg)
     _warn_slow_design(cfg)
     write_text_atomic(args.out, design_to_json(design))
@@ -47,11 +47,11 @@ def cmd_design(args) -> int:
 
 
 def cmd_simulate(args) -> int:
+    cfg = _load(args)
     from .files import write_files_atomic
     from .openloop import open_loop_files, run_open_loop
     from .plant import PlantModel
 
-    cfg = _load(args)
     run = run_open_loop(cfg, input_kind=args.input, csv_path=args.csv)
     files = open_loop_files(run, Path(args.out))
     write_files_atomic(files)
@@ -65,10 +65,10 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_identify(args) -> int:
+    cfg = _load(args)
     from .files import write_text_atomic
     from .identify import identified_config_text, identify_from_config
 
-    cfg = _load(args)
     out = args.out or identified_path(args.config, cfg)
     if out.resolve() == Path(args.config).resolve():
         print(f"codegen: error: {args.config}: compare.identified_config: identify would overwrite the config "
@@ -110,12 +110,12 @@ class _Progress:
 def cmd_tune(args) -> int:
     # Like compare: --config brings [requirements], [compare], [compare.spread]
     # and [tune]; the identified config the model the candidates are built from.
+    cfg = _load(args)
     from .files import write_text_atomic
     from .campaign.requirements import summary_line, verdict_markdown
     from .tune import tune, tuned_config_text
     from .campaign.validation import check_validation
 
-    cfg = _load(args)
     ident = args.identified or identified_path(args.config, cfg)
     design = _load(args, ident)
     check_validation(cfg, design)
@@ -144,6 +144,7 @@ def cmd_tune(args) -> int:
 def cmd_compare(args) -> int:
     # The [requirements], [compare] and [compare.spread] of --config apply
     # (see codegen.campaign.requirements); the identified config brings the controllers.
+    cfg = _load(args)
     import dataclasses
 
     from .compare import check_options, compare, comparison_files, summary_text
@@ -152,7 +153,6 @@ def cmd_compare(args) -> int:
                                         verdict_markdown)
     from .campaign.validation import check_validation
 
-    cfg = _load(args)
     runs, scenario = check_options(cfg, args.runs, args.scenario)
     ident = args.identified or identified_path(args.config, cfg)
     identified, skipped = None, None
@@ -226,9 +226,9 @@ def cmd_can_bound(args) -> int:
     return EXIT_OK
 
 def cmd_build(args) -> int:
+    cfg = _load(args)  # before the heavy imports: a bad config fails fast
     from .build import build, check
 
-    cfg = _load(args)
     _warn_slow_design(cfg)
     if args.check:
         diff = check(cfg, args.out, all_variants=args.all)
@@ -245,17 +245,17 @@ def cmd_build(args) -> int:
 
 
 def cmd_verify(args) -> int:
-    from verify.report import report_files, summary_table
-    from verify.suite import verify_c_dir
-
-    from .files import write_files_atomic
-
     from .limits import check_flag
 
     cfg = _load(args)
     if args.long < 0:
         raise CodegenError(f"--long: must be >= 0 samples (got {args.long})")
     check_flag("--long", args.long, "verify --long")
+    from verify.report import report_files, summary_table
+    from verify.suite import verify_c_dir
+
+    from .files import write_files_atomic
+
     if args.long < 100_000:
         _warn(f"--long {args.long}: the long run is shorter than the 100,000 samples the verification asks for")
     targets = None if args.target is None else tuple(t.strip() for t in args.target.split(",") if t.strip())

@@ -198,7 +198,12 @@ def _exchange(a: Path, b: Path) -> None:
         err = ctypes.get_errno()
         if err not in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP):
             raise OSError(err, os.strerror(err), str(b))
-    # No atomic exchange on this system: a short window without the folder, the old set kept aside.
+    _exchange_by_renames(a, b)
+
+
+def _exchange_by_renames(a: Path, b: Path) -> None:
+    """The fallback without renameat2: a short window without ``b``, its old set kept aside (restored by
+    :func:`_remove_dead_stages` when a run dies inside the window)."""
     aside = a.with_name(a.name + ".old")
     os.rename(b, aside)
     try:

@@ -62,8 +62,8 @@ LIMITS: tuple[Limit, ...] = (
     Limit("compare.scenario_duration", 100_000, "samples", "scenario_duration / T of one validation setpoint"),
     Limit("compare.spread.runs", 10_000, "runs", "seeds per spread plant (up to 2^8 + 16 plants)"),
     Limit("tune grid", 10_000, "candidates", "product of the [tune] list lengths; each is one closed-loop screen"),
-    Limit("verify --long", 5_000_000, "samples", "the long SIL run records every sample (about 0.6 KB each, "
-          "3 GB at the bound) at about 90,000 samples/s"),
+    Limit("verify --long", 2_000_000, "samples", "the long SIL run keeps every sample's record: 1.5 GB peak "
+          "measured at 1,000,000 (3 GB at the bound), about 20 s per million samples"),
 )
 
 
