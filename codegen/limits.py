@@ -47,18 +47,19 @@ LIMITS: tuple[Limit, ...] = (
     Limit("gpc.d_max", 1000, "samples", "1 s of network delay at T = 1 ms; the buffered receiver's ring has "
           "the same bound"),
     Limit("gpc.hc", 200, "samples", "control horizon; the prediction matrices are hp x hc per delay"),
-    Limit("gpc.hp_after_delay", 2000, "samples", "prediction horizon beyond the delay: a 126-row design at the "
-          "bounds takes about 10 s and 1 GiB"),
+    Limit("gpc.hp_after_delay", 2000, "samples", "prediction horizon beyond the delay: the 126-row design at the "
+          "bounds (hc 200, d_max 125) took 16 s and 0.8 GB here"),
     Limit("gpc.buffered_design_delay", 1000, "samples", "as gpc.d_max"),
     Limit("model.A, model.B", 21, "coefficients", "orders up to 20; identification fits 2-4"),
     Limit("trace entries", 1_000_000, "samples", "1000 s of recorded delays at 1 ms"),
     Limit("simulate.duration", 1_000_000, "samples", "duration / T: the open-loop CSV is about 250 bytes a "
           "sample (250 MB at the bound)"),
     Limit("identification experiment", 1_000_000, "samples", "settle_time / T + (2^prbs_bits - 1) x bit_hold"),
-    Limit("compare.runs, --runs", 10_000, "runs", "Monte Carlo seeds; 1000 runs take about 1 minute"),
+    Limit("compare.runs, --runs", 10_000, "runs", "Monte Carlo seeds; 1000 runs with the validation and "
+          "spread took 3 minutes here"),
     Limit("compare.duration", 100_000, "samples", "duration / T of one comparison run"),
-    Limit("compare run-samples", 10_000_000, "samples", "runs x duration / T: the Monte Carlo holds every run's "
-          "signals of 7 controllers, about 120 bytes a run-sample (1.2 GB at the bound)"),
+    Limit("compare run-samples", 10_000_000, "samples", "runs x duration / T of the Monte Carlo (stepped 250 "
+          "runs at a time, so memory stays flat): at the 25,000 run-samples/s of the physical cases, 7 minutes"),
     Limit("compare.scenario_duration", 100_000, "samples", "scenario_duration / T of one validation setpoint"),
     Limit("compare.spread.runs", 10_000, "runs", "seeds per spread plant (up to 2^8 + 16 plants)"),
     Limit("tune grid", 10_000, "candidates", "product of the [tune] list lengths; each is one closed-loop screen"),
