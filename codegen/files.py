@@ -184,8 +184,28 @@ def _link_others(root: Path, stage: Path, new: set[Path]) -> None:
                 continue
             try:
                 os.link(src, dst)
+            except PermissionError:
+                # Linux refuses links to immutable or append-only files; the file could then
+                # not be kept as it is, nor the old set removed.
+                raise OSError(errno.EPERM, "cannot be kept in place (immutable or append-only?)", str(src)) from None
             except OSError:
                 shutil.copy2(src, dst)
+    for rel in new:
+        _check_replaceable(root / rel, stage)
+
+
+def _check_replaceable(old: Path, stage: Path) -> None:
+    """Raise when ``old`` exists but could not be removed with the old set (an immutable file)."""
+    if not old.is_file() or old.is_symlink():
+        return
+    probe = stage / ".replace-probe"
+    try:
+        os.link(old, probe)
+    except PermissionError:
+        raise OSError(errno.EPERM, "cannot be replaced (immutable or append-only?)", str(old)) from None
+    except OSError:
+        return  # links not supported here: nothing to learn
+    os.unlink(probe)
 
 
 def _exchange(a: Path, b: Path) -> None:

@@ -188,3 +188,24 @@ def test_killing_codegen_build_leaves_a_complete_generated_folder(tmp_path):
                        capture_output=True)
         assert {p.name: p.read_bytes() for p in out.iterdir()} == old
         assert _stages(out) == []
+
+
+def _chattr(flag: str, path: Path) -> bool:
+    try:
+        return subprocess.run(["chattr", flag, str(path)], capture_output=True).returncode == 0
+    except FileNotFoundError:
+        return False
+
+
+@pytest.mark.parametrize("name", ["f3.c", "notes.txt"])
+def test_an_immutable_file_in_the_folder_fails_the_write_and_leaves_the_old_set(tmp_path, name):
+    out = tmp_path / "out"
+    _seed_folder(out)
+    if not _chattr("+i", out / name):
+        pytest.skip("chattr +i needs root and a file system with attributes")
+    try:
+        with pytest.raises(OutputError, match="immutable or append-only"):
+            write_files_atomic({out / n: t for n, t in _set("new").items()})
+        assert _state(out) == "old" and _stages(out) == []
+    finally:
+        _chattr("-i", out / name)
