@@ -248,6 +248,8 @@ def cmd_verify(args) -> int:
     from .limits import check_flag
 
     cfg = _load(args)
+    if args.elf is not None or args.hex is not None:
+        return _verify_image(args, cfg)
     if args.long < 0:
         raise CodegenError(f"--long: must be >= 0 samples (got {args.long})")
     check_flag("--long", args.long, "verify --long")
@@ -265,6 +267,30 @@ def cmd_verify(args) -> int:
     files = report_files(rep, args.out)
     write_files_atomic(files)
     print(f"wrote {', '.join(str(p) for p in files)}")
+    return EXIT_OK if rep.ok else EXIT_FAIL
+
+
+def _verify_image(args, cfg) -> int:
+    # Image mode: the table of a linked or flashed image against the design; no SIL run.
+    from verify.image import check_image, image_markdown
+
+    from .files import write_files_atomic
+
+    address = None
+    if args.table_address is not None:
+        try:
+            address = int(args.table_address, 0)
+        except ValueError:
+            raise CodegenError(f"--table-address: not an integer address (got {args.table_address!r})") from None
+    if args.hex is not None:
+        rep = check_image(cfg, args.hex, table_address=address, elf_for_address=args.elf)
+    else:
+        rep = check_image(cfg, args.elf)
+    text = image_markdown(rep)
+    sys.stdout.write(text)
+    out = Path(args.out) / "image_report.md"
+    write_files_atomic({out: text})
+    print(f"wrote {out}")
     return EXIT_OK if rep.ok else EXIT_FAIL
 
 
@@ -340,6 +366,13 @@ def _parser() -> argparse.ArgumentParser:
                         "cortex-m3, cortex-m0 (default: all; --arm says whether missing tools skip or fail)")
     p.add_argument("--update-golden", action="store_true",
                    help="rewrite verify/golden/ from this run when every check passes")
+    p.add_argument("--elf", type=Path, default=None, metavar="FIRMWARE.elf",
+                   help="image mode: compare the gain table in this linked image with the design, bit for bit "
+                        "(no SIL run); with --hex, only the table's address is taken from it")
+    p.add_argument("--hex", type=Path, default=None, metavar="FILE",
+                   help="image mode: an Intel HEX or S-record file of the calibration area (as INCA/CANape write it)")
+    p.add_argument("--table-address", default=None, metavar="ADDR",
+                   help="where the table starts in --hex (default: the --elf symbol, else the file's lowest address)")
     return parser
 
 
