@@ -21,6 +21,7 @@ __all__ = [
     "STATUS_DELAY_CLAMPED",
     "STATUS_NONFINITE_INPUT",
     "STATUS_BUFFER_GAP",
+    "STATUS_RESET_FALLBACK",
     "TAU_MAX",
     "WINDOW_MAX",
     "RstTable",
@@ -36,6 +37,10 @@ STATUS_MEASUREMENT_MISSING = 2
 STATUS_DELAY_CLAMPED = 4
 STATUS_NONFINITE_INPUT = 8
 STATUS_BUFFER_GAP = 16  # buffered method: y of sample k − d_b was not received (interpolated or held)
+# reset did not take (u0, y0) as given: a non-finite one (both replaced by the design's operating
+# point) or u0 outside [u_min, u_max] (clamped). In ``status`` after the reset, and reported once,
+# in the first step's output status.
+STATUS_RESET_FALLBACK = 32
 
 TAU_MAX = 65535  # τ is a uint16_t in C
 WINDOW_MAX = 1000  # keeps 4·Σ τ inside uint32_t
@@ -165,12 +170,20 @@ class GpcController:
     the frame (when new and finite) is stored by its sample index k − τ,
     and the y used is that of sample k − d_b, interpolated or held when it
     was not received (BUFFER_GAP); the delay window is not used.
+
+    ``u0``, ``y0`` are the design's operating point (the C's ``tables.u0``,
+    ``tables.y0``): what ``reset()`` without arguments and a reset with a
+    non-finite argument start from (see :meth:`reset`).
+
+    ``status`` mirrors the C instance's ``status`` field; ``out_status`` is
+    what the last step reported (the C's ``out->status``): the same bits,
+    plus RESET_FALLBACK in the first step after a reset that set it.
     """
 
     def __init__(self, table: RstTable, *, u_min: float, u_max: float, scheduled: bool,
                  window: int = 10, tau_source: str = "message", d_min: int | None = None,
                  d_max: int | None = None, buffer_delay: int | None = None, dtype=np.float64,
-                 name: str = "gpc"):
+                 name: str = "gpc", u0: float = 0.0, y0: float = 0.0):
         if scheduled and list(table.d) != list(range(table.d[0], table.d[0] + len(table.d))):
             raise ValueError("a scheduled table needs one row per consecutive delay")
         self.name = name
@@ -185,6 +198,7 @@ class GpcController:
         self.n_du, self.n_y = table.n_du, table.n_y
         self.u_min, self.u_max = cast(u_min), cast(u_max)
         self.limit = cast(_FLOAT_MAX[self.dtype])
+        self.set_operating_point(u0, y0)
         self.scheduled = scheduled
         self.tau_source = tau_source
         lo = table.d[0] if d_min is None else d_min
@@ -197,18 +211,43 @@ class GpcController:
         self.buffer = None if buffer_delay is None else MeasurementBuffer(int(buffer_delay), cast)
         self.reset()
 
-    def reset(self, u0: float = 0.0, y0: float = 0.0) -> None:
-        """Start at rest: u(k-1) = u0, y history y0, Δu history 0, empty delay window."""
+    def set_operating_point(self, u0: float, y0: float) -> None:
+        """The design's operating point (rounded to the controller's type, as the C's table)."""
+        self.u0, self.y0 = self._cast(u0), self._cast(y0)
+
+    def reset(self, u0: float | None = None, y0: float | None = None) -> None:
+        """Start at rest: u(k-1) = u0, y history y0, Δu history 0, empty delay window.
+
+        As the C's ``reset`` (``init`` is ``reset(tables.u0, tables.y0)``):
+        omitted arguments are the operating point; if u0 or y0 is not finite
+        both are replaced by the operating point (a NaN would otherwise stay
+        in the histories for n_y + n_du steps); then u0 is clamped to
+        [u_min, u_max] (it is the voltage applied before the first step).
+        Either sets RESET_FALLBACK in ``status``.
+        """
         c = self._cast
-        self.u_prev = c(u0)
-        self.yh = [c(y0)] * self.n_y
+        u = self.u0 if u0 is None else c(u0)
+        y = self.y0 if y0 is None else c(y0)
+        status = 0
+        if not (self._finite(u) and self._finite(y)):
+            u, y = self.u0, self.y0
+            status = STATUS_RESET_FALLBACK
+        if u > self.u_max:
+            u = self.u_max
+            status = STATUS_RESET_FALLBACK
+        if u < self.u_min:
+            u = self.u_min
+            status = STATUS_RESET_FALLBACK
+        self.u_prev = u
+        self.yh = [y] * self.n_y
         self.duh = [c(0.0)] * self.n_du
-        self.r_prev = c(y0)
+        self.r_prev = y
         self.window.reset()
         if self.buffer is not None:
             self.buffer.reset()
         self.row = 0 if not self.scheduled else len(self.d) - 1
-        self.status = 0
+        self.status = status
+        self.out_status = 0  # no step yet
 
     def _finite(self, v) -> bool:
         return -self.limit <= v <= self.limit
@@ -217,6 +256,7 @@ class GpcController:
         """One sample of the law; returns the saturated voltage (see the class docstring)."""
         c = self._cast
         status = 0
+        reported = self.status & STATUS_RESET_FALLBACK  # a reset's fallback, reported by the first step
         y, r = c(y), c(r)
         finite = self._finite(y) and self._finite(r)
         if not finite:
@@ -260,6 +300,7 @@ class GpcController:
         self.u_prev = u
         self.r_prev = r
         self.status = status
+        self.out_status = status | reported
         return u
 
     @property

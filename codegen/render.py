@@ -26,6 +26,7 @@ import numpy as np
 from . import __version__
 from .config import check_c_identifier
 from .controllers import TAU_MAX, WINDOW_MAX, RstTable
+from .deviations import RULES, deviations
 from .errors import CodegenError
 
 __all__ = [
@@ -39,6 +40,7 @@ __all__ = [
     "check_prefix",
     "file_names",
     "render_context",
+    "render_deviation_record",
     "render_variant",
 ]
 
@@ -66,13 +68,14 @@ _FILES = (
 # checked for collisions between prefixes that share a folder.
 _FUNCTIONS = ("_init", "_reset", "_step")
 _OBJECTS = ("_tables",)
+# (``_real_max`` is a file-local macro of the .c, named in lower case like the typed constant it is.)
 _STATIC = ("_real_max", "_mul", "_sub", "_add", "_div", "_is_finite", "_window_push", "_window_estimate",
-           "_buffer_read", "_buffer_slot")
+           "_buffer_read", "_buffer_slot", "_start")
 _TYPES = ("_real_t", "_in_t", "_out_t", "_instance_t", "_row_t", "_tables_t")
 _MACROS = ("_H", "_TABLES_H", "_N_DELAYS", "_N_Y", "_N_DU", "_WINDOW", "_D_MIN", "_D_MAX",
            "_D_ROW0", "_SCHEDULED", "_TAU_EVERY_SAMPLE", "_STATUS_SATURATED",
            "_STATUS_MEASUREMENT_MISSING", "_STATUS_DELAY_CLAMPED", "_STATUS_NONFINITE_INPUT",
-           "_STATUS_BUFFER_GAP", "_BUFFER_DELAY", "_N_BUF")
+           "_STATUS_BUFFER_GAP", "_STATUS_RESET_FALLBACK", "_BUFFER_DELAY", "_N_BUF")
 _FILE_SUFFIXES = tuple(pattern[3:] for _, pattern in _FILES)  # ".h", ".c", "_tables.h", ...
 
 # Steps with n_y + n_du up to this are emitted unrolled.
@@ -231,7 +234,8 @@ def _lines(values: Iterable[float], per_line: int) -> list[list[float]]:
 
 def render_context(table: RstTable, *, method: str, scheduled: bool, prefix: str, numeric_type: str,
                    u_min: float, u_max: float, u0: float, y0: float, window: int, tau_source: str,
-                   d_min: int, d_max: int, lam: float, buffer_delay: int | None = None) -> dict:
+                   d_min: int, d_max: int, lam: float, buffer_delay: int | None = None,
+                   unroll: bool | None = None) -> dict:
     """Everything the templates see, decided and rounded here.
 
     Parameters
@@ -254,6 +258,10 @@ def render_context(table: RstTable, *, method: str, scheduled: bool, prefix: str
         Control weight (provenance only).
     buffer_delay : int or None
         d_b of the buffered method (its constant-delay receiver); None otherwise.
+    unroll : bool or None
+        Emit the step's sums unrolled (True) or as loops (False); None:
+        unrolled when n_y + n_du <= :data:`UNROLL_LIMIT`. Both forms do the
+        same operations in the same order.
 
     Returns
     -------
@@ -337,7 +345,9 @@ def render_context(table: RstTable, *, method: str, scheduled: bool, prefix: str
     real_max = float(np.finfo(np_type).max)
     # Short histories are unrolled (the loop overhead would double the step's
     # cost); long ones stay loops, with the shift fused into the sum.
-    unroll = n_y + n_du <= UNROLL_LIMIT
+    if unroll is None:
+        unroll = n_y + n_du <= UNROLL_LIMIT
+    unroll = bool(unroll)
     table_bytes = size * (4 + n_rows * (1 + n_y + n_du))
     return {
         "tool": f"codegen {__version__}",
@@ -442,3 +452,30 @@ def render_variant(ctx: dict, template_dir: Path | str = TEMPLATE_DIR) -> dict[s
             raise RenderError(f"template {template}: {exc}") from None
         out[name] = text
     return out
+
+
+def render_deviation_record(variants: list[tuple[dict, dict[str, str]]],
+                            template_dir: Path | str = TEMPLATE_DIR) -> str:
+    """The MISRA deviation record of rendered variants, ``(context, {file name: text})`` each.
+
+    The locations come from the rendered text (:func:`codegen.deviations.deviations`);
+    the rationale from :data:`codegen.deviations.RULES`.
+
+    Raises
+    ------
+    RenderError
+        If the template is missing or fails.
+    """
+    found = deviations([files for _, files in variants])
+    rules = [dict(RULES[rule], rule=rule, locations=[d for d in found if d.rule == rule])
+             for rule in sorted({d.rule for d in found}, key=lambda r: tuple(int(x) for x in r.split(".")))]
+    ctx = {
+        "tool": f"codegen {__version__}",
+        "variants": [{k: c[k] for k in ("prefix", "method", "numeric_type", "sha256")} for c, _ in variants],
+        "rules": rules,
+    }
+    env = _environment("float64", str(template_dir))
+    try:
+        return env.get_template("misra_deviations.md.j2").render(ctx)
+    except jinja2.TemplateError as exc:
+        raise RenderError(f"template misra_deviations.md.j2: {exc}") from None

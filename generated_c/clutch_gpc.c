@@ -14,8 +14,10 @@
 
 /* --- arithmetic: the only place that operates on real values (the fixed-point seam) --- */
 
-/** Largest finite float: |v| <= this is the finiteness test (no libm, no ==). */
-static const clutch_gpc_real_t clutch_gpc_real_max = 0x1.fffffep+127f;
+/** Largest finite float: |v| <= this is the finiteness test (no libm, no ==). A macro, not
+ *  a file-scope object: an object that one function uses belongs at block scope (MISRA C:2012
+ *  8.9). Lower case: a real value, unlike the integer interface macros of the header. */
+#define clutch_gpc_real_max (0x1.fffffep+127f)
 
 static inline clutch_gpc_real_t clutch_gpc_mul(clutch_gpc_real_t a, clutch_gpc_real_t b)
 {
@@ -58,32 +60,54 @@ static void clutch_gpc_window_push(clutch_gpc_instance_t *inst, uint16_t tau)
 static uint32_t clutch_gpc_window_estimate(const clutch_gpc_instance_t *inst, bool *clamped)
 {
     uint32_t count = (uint32_t)inst->tau_count;
-    uint32_t d_hat;
+    uint32_t d_hat = CLUTCH_GPC_D_MAX;
     *clamped = false;
-    if (count == 0u) {
-        return CLUTCH_GPC_D_MAX;
-    }
-    d_hat = (2u * (2u * inst->tau_sum) + count) / (2u * count);
-    if (d_hat > CLUTCH_GPC_D_MAX) {
-        d_hat = CLUTCH_GPC_D_MAX;
-        *clamped = true;
+    /* One exit and independent clamps (MISRA C:2012 15.5, 15.7): after the low clamp
+     * d_hat = D_MIN <= D_MAX, so the high clamp cannot fire too. */
+    if (count > 0u) {
+        d_hat = ((2u * (2u * inst->tau_sum)) + count) / (2u * count);
+        if (d_hat > CLUTCH_GPC_D_MAX) {
+            d_hat = CLUTCH_GPC_D_MAX;
+            *clamped = true;
+        }
     }
     return d_hat;
 }
 
-/* --- public API --- */
+/* --- start at rest --- */
 
-void clutch_gpc_reset(clutch_gpc_instance_t *inst, clutch_gpc_real_t u0, clutch_gpc_real_t y0)
+/* The body of reset and init. Not public itself: a function with external linkage called only
+ * in its own file should be internal (MISRA C:2012 8.7), so neither entry point calls the other. */
+static void clutch_gpc_start(clutch_gpc_instance_t *inst, clutch_gpc_real_t u0, clutch_gpc_real_t y0)
 {
+    clutch_gpc_real_t u_start = u0;
+    clutch_gpc_real_t y_start = y0;
+    uint32_t status = 0u;
     size_t i;
-    inst->u_prev = u0;
+    /* A NaN or infinity would stay in the histories for N_Y + N_DU steps: start at the
+     * design's operating point instead (both, a consistent pair). */
+    if (!(clutch_gpc_is_finite(u_start) && clutch_gpc_is_finite(y_start))) {
+        u_start = clutch_gpc_tables.u0;
+        y_start = clutch_gpc_tables.y0;
+        status = CLUTCH_GPC_STATUS_RESET_FALLBACK;
+    }
+    /* u(k-1) is the voltage applied before the first step: within the limits the step applies. */
+    if (u_start > clutch_gpc_tables.u_max) {
+        u_start = clutch_gpc_tables.u_max;
+        status = CLUTCH_GPC_STATUS_RESET_FALLBACK;
+    }
+    if (u_start < clutch_gpc_tables.u_min) {
+        u_start = clutch_gpc_tables.u_min;
+        status = CLUTCH_GPC_STATUS_RESET_FALLBACK;
+    }
+    inst->u_prev = u_start;
     for (i = 0u; i < CLUTCH_GPC_N_Y; ++i) {
-        inst->yh[i] = y0;
+        inst->yh[i] = y_start;
     }
     for (i = 0u; i < CLUTCH_GPC_N_DU; ++i) {
         inst->duh[i] = 0x0p+0f;
     }
-    inst->r_prev = y0;
+    inst->r_prev = y_start;
     for (i = 0u; i < CLUTCH_GPC_WINDOW; ++i) {
         inst->tau_ring[i] = 0u;
     }
@@ -92,12 +116,19 @@ void clutch_gpc_reset(clutch_gpc_instance_t *inst, clutch_gpc_real_t u0, clutch_
     inst->tau_count = 0u;
     inst->seen = false;
     inst->row = CLUTCH_GPC_N_DELAYS - 1u;  /* the largest delay until a tau arrives */
-    inst->status = 0u;
+    inst->status = status;  /* RESET_FALLBACK stays until the first step reports it */
+}
+
+/* --- public API --- */
+
+void clutch_gpc_reset(clutch_gpc_instance_t *inst, clutch_gpc_real_t u0, clutch_gpc_real_t y0)
+{
+    clutch_gpc_start(inst, u0, y0);
 }
 
 void clutch_gpc_init(clutch_gpc_instance_t *inst)
 {
-    clutch_gpc_reset(inst, clutch_gpc_tables.u0, clutch_gpc_tables.y0);
+    clutch_gpc_start(inst, clutch_gpc_tables.u0, clutch_gpc_tables.y0);
 }
 
 void clutch_gpc_step(clutch_gpc_instance_t *inst, const clutch_gpc_in_t *in, clutch_gpc_out_t *out)
@@ -108,6 +139,8 @@ void clutch_gpc_step(clutch_gpc_instance_t *inst, const clutch_gpc_in_t *in, clu
     clutch_gpc_real_t acc;
     clutch_gpc_real_t u;
     uint32_t status = 0u;
+    /* A reset's RESET_FALLBACK is reported once, by this first step after it. */
+    const uint32_t reported = inst->status & CLUTCH_GPC_STATUS_RESET_FALLBACK;
 
     /* 1. Reject non-finite inputs: keep the previous y and r. */
     if (!(clutch_gpc_is_finite(y) && clutch_gpc_is_finite(r))) {
@@ -191,5 +224,5 @@ void clutch_gpc_step(clutch_gpc_instance_t *inst, const clutch_gpc_in_t *in, clu
     out->u = u;
     out->delay = CLUTCH_GPC_D_ROW0 + inst->row;
     out->row = inst->row;
-    out->status = status;
+    out->status = status | reported;
 }

@@ -63,6 +63,11 @@ extern "C" {
 #define CLUTCH_GPC_STATUS_DELAY_CLAMPED 4u
 /** Status bit: y or r was not finite; the previous y and r were used instead. */
 #define CLUTCH_GPC_STATUS_NONFINITE_INPUT 8u
+/** Status bit: the last reset did not start from (u0, y0) as given: u0 or y0 was not finite
+ *  (both replaced by the design's operating point) or u0 was outside [u_min, u_max] (clamped).
+ *  Set in the instance's status by the reset and reported once, in out->status of the first
+ *  step after it. */
+#define CLUTCH_GPC_STATUS_RESET_FALLBACK 32u
 
 /** The controller's real type (IEEE-754 binary32); the seam for a later fixed-point type. */
 typedef float clutch_gpc_real_t;
@@ -80,7 +85,7 @@ typedef struct {
     clutch_gpc_real_t u;      /**< voltage to apply, within [u_min, u_max] of the design */
     uint32_t delay;            /**< delay [samples] of the table row used (D_ROW0 + row) */
     uint32_t row;              /**< index of the table row used */
-    uint32_t status;           /**< OR of the STATUS_* bits of this sample */
+    uint32_t status;           /**< OR of the STATUS_* bits of this sample (the first after a reset: and its RESET_FALLBACK) */
 } clutch_gpc_out_t;
 
 /** All state of one controller instance. Index 0 of a history is the newest value. */
@@ -95,11 +100,12 @@ typedef struct {
     uint16_t tau_count;                           /**< values in the ring, up to N */
     bool seen;                                    /**< a frame has arrived since the reset */
     uint32_t row;                                 /**< active table row */
-    uint32_t status;                              /**< status of the last step */
+    uint32_t status;                              /**< status of the last step; after a reset, RESET_FALLBACK or 0 */
 } clutch_gpc_instance_t;
 
 /**
- * @brief Initialise an instance at the design's operating point (reset to u0, y0 of the design).
+ * @brief Initialise an instance at the design's operating point: the same as a reset to
+ *        u0, y0 of the design.
  * @param[out] inst instance to initialise
  */
 void clutch_gpc_init(clutch_gpc_instance_t *inst);
@@ -107,6 +113,11 @@ void clutch_gpc_init(clutch_gpc_instance_t *inst);
 /**
  * @brief Start at rest: u(k-1) = u0, the output history and the last setpoint y0,
  *        the du history 0, an empty delay window (the estimate is D_MAX until a tau arrives).
+ *
+ * If u0 or y0 is NaN or infinite, both are replaced by the design's operating point (the
+ * values init uses); then a u0 outside [u_min, u_max] is clamped to the nearer limit. Either
+ * sets CLUTCH_GPC_STATUS_RESET_FALLBACK in inst->status, and the first step after the
+ * reset reports it in out->status (later steps do not).
  * @param[out] inst instance to reset
  * @param[in] u0 voltage applied before the first step
  * @param[in] y0 output (and setpoint) before the first step

@@ -87,17 +87,26 @@ def _vector(name: str, seed: int, n: int = N, *, u0: float = 0.0, small: bool = 
     return (name, u0, 0.0, y, tau, new, r)
 
 
+def _resets():
+    """Resets reset must not take as given (NaN u0, inf y0, u0 above / below the 0..12 V limits), 3 quiet samples each:
+    its fallback and clamps, without a saturation."""
+    z, one = np.zeros(3), np.ones(3, dtype=int)
+    return [(name, u0, y0, z, one, one.astype(bool), z)
+            for name, u0, y0 in (("reset_nan", np.nan, 0.0), ("reset_inf", 0.0, np.inf), ("reset_high", 20.0, 0.0),
+                                 ("reset_low", -1.0, 0.0))]
+
+
 def test_full_vectors_cover_every_statement_branch_and_condition(c_dir, work):
-    vectors = [_vector(f"status_{s}", s) for s in range(3)]
+    vectors = [_vector(f"status_{s}", s) for s in range(3)] + _resets()
     rep = structural_coverage(c_dir, PREFIX, "float32", vectors, work_dir=work)
     print("\n" + rep.format())
     print(f"one structural_coverage call: {rep.seconds:.2f} s")
-    assert rep.vectors == 3 and rep.samples == 3 * N
+    assert rep.vectors == 7 and rep.samples == 3 * N + 12
     assert rep.line_pct == 100.0 and rep.uncovered_lines == ()
     assert rep.lines_total > 100
     # Not required by the brief, but what these seeded vectors give on the default config:
     assert rep.branch_pct == 100.0 and rep.uncovered_branches == ()
-    assert rep.mcdc_decisions == 3 and rep.mcdc_pct == 100.0
+    assert rep.mcdc_decisions == 4 and rep.mcdc_pct == 100.0
     assert rep.outputs_agree
     assert set(rep.tools) == {"gcc", "gcov", "gcovr", "clang", "llvm-profdata", "llvm-cov"}
     assert "| statements (lines) |" in rep.format()
@@ -109,7 +118,8 @@ def test_full_vectors_cover_every_statement_branch_and_condition(c_dir, work):
 def test_vector_that_never_saturates_leaves_the_saturation_uncovered(c_dir, work):
     # Everything but saturation: missing frames, NaN/±inf (rejected), τ beyond the table; u from 6 V of 0..12 V
     # moves by ~1e-3 V. Measured after the full vectors in the same work folder: nothing carries over.
-    rep = structural_coverage(c_dir, PREFIX, "float32", [_vector("small", 7, u0=6.0, small=True)], work_dir=work)
+    rep = structural_coverage(c_dir, PREFIX, "float32", [_vector("small", 7, u0=6.0, small=True), *_resets()],
+                              work_dir=work)
     print("\n" + rep.format())
     f = f"{PREFIX}.c"
     hi = _line_of(c_dir, f"u = {PREFIX}_tables.u_max;")
@@ -136,7 +146,7 @@ def test_mcdc_of_the_nonfinite_decision_with_and_without_nan_in_r(c_dir, work):
     fin = _line_of(c_dir, "return (v >= -")
 
     # Non-finite y only (NaN and ±inf), r always finite: `is_finite(r)` is never the one that decides.
-    no_r = structural_coverage(c_dir, PREFIX, "float32", [_vector("y_only", 3, r_bad=(), huge=False)],
+    no_r = structural_coverage(c_dir, PREFIX, "float32", [_vector("y_only", 3, r_bad=(), huge=False), *_resets()],
                                work_dir=work)
     d, c1 = _mcdc(no_r, step, 1)
     _, c2 = _mcdc(no_r, step, 2)
@@ -201,5 +211,5 @@ def test_same_sources_in_another_folder_are_measured_there(c_dir, work, tmp_path
     v = [_vector("status_0", 0, 1000)]
     a = structural_coverage(c_dir, PREFIX, "float32", v, work_dir=work)
     b = structural_coverage(other, PREFIX, "float32", v, work_dir=work)
-    assert a.lines_total == b.lines_total > 100 and a.mcdc_conditions == b.mcdc_conditions == 6
+    assert a.lines_total == b.lines_total > 100 and a.mcdc_conditions == b.mcdc_conditions == 8
     assert (a.lines_covered, a.branches_covered, a.mcdc_shown) == (b.lines_covered, b.branches_covered, b.mcdc_shown)

@@ -241,6 +241,12 @@ def directed_vectors(twin: GpcController, u0: float, y0: float, y_scale: float, 
     for k in range(4 * n):
         seq.append(((-top if (k // 3) % 2 == 0 else top), 0, k % 3 == 0, y0))
     out.append(("statuses", u0, y0, seq))
+    # Resets the C must not take as given: a non-finite u0, then y0 (the operating point is used),
+    # and u0 beyond either limit (clamped); the first step reports RESET_FALLBACK.
+    for name, ru0, ry0 in (("reset_nan_u0", float("nan"), y0), ("reset_inf_y0", u0, float("inf")),
+                           ("reset_above_u_max", float(hi) + max(1.0, abs(float(hi))), y0),
+                           ("reset_below_u_min", float(lo) - max(1.0, abs(float(lo))), y0)):
+        out.append((name, ru0, ry0, [(y0, 1, True, y0)] * 3))
     return out
 
 

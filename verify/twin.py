@@ -29,6 +29,7 @@ from codegen.controllers import (
     STATUS_DELAY_CLAMPED,
     STATUS_MEASUREMENT_MISSING,
     STATUS_NONFINITE_INPUT,
+    STATUS_RESET_FALLBACK,
     STATUS_SATURATED,
     GpcController,
 )
@@ -76,7 +77,7 @@ _TWIN_FIELDS = {
 # The buffered method keeps the receive buffer instead of the delay window.
 _BUFFERED_FIELDS = {k: v for k, v in _TWIN_FIELDS.items() if not k.startswith("tau_")}
 _BUFFERED_FIELDS.update({"yb": "*t.buffer.y", "yb_have": "*t.buffer.have", "yb_pos": "t.buffer.pos"})
-_OUT_FIELDS = {"u": "u", "delay": "t.active_delay", "row": "t.row", "status": "t.status"}
+_OUT_FIELDS = {"u": "u", "delay": "t.active_delay", "row": "t.row", "status": "t.out_status"}
 
 
 class VerifyError(CodegenError):
@@ -134,6 +135,7 @@ def expected_macros(cfg: Config, method: str) -> dict[str, int]:
         "TAU_EVERY_SAMPLE": int(g.schedule_tau == "age"),
         "STATUS_SATURATED": STATUS_SATURATED, "STATUS_MEASUREMENT_MISSING": STATUS_MEASUREMENT_MISSING,
         "STATUS_DELAY_CLAMPED": STATUS_DELAY_CLAMPED, "STATUS_NONFINITE_INPUT": STATUS_NONFINITE_INPUT,
+        "STATUS_RESET_FALLBACK": STATUS_RESET_FALLBACK,
     }
     if md.buffer_delay is not None:
         out.update({"STATUS_BUFFER_GAP": STATUS_BUFFER_GAP, "BUFFER_DELAY": md.buffer_delay,
@@ -262,9 +264,15 @@ def interface_problems(variant: CVariant, cfg: Config) -> list[str]:
 
 
 def make_twin(cfg: Config, method: str, numeric_type: str) -> GpcController:
-    """The bit-exact reference of ``method`` in ``numeric_type``, from the config's design."""
+    """The bit-exact reference of ``method`` in ``numeric_type``, from the config's design.
+
+    Its operating point is the config's (the C's ``tables.u0``/``y0``), which a reset with a
+    non-finite argument falls back to.
+    """
     md = design_method(cfg, method, check=False, analyse=False)
-    return gpc_controller(cfg, md, dtype=REAL[numeric_type], name=f"twin_{method}_{numeric_type}")
+    twin = gpc_controller(cfg, md, dtype=REAL[numeric_type], name=f"twin_{method}_{numeric_type}")
+    twin.set_operating_point(cfg.model.u0, cfg.model.y0)
+    return twin
 
 
 # --- struct layouts ----------------------------------------------------------------
