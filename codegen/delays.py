@@ -137,6 +137,8 @@ def design_methods(cfg: Config, check: bool = True, analyse: bool = True) -> dic
 def gpc_controller(cfg: Config, md: MethodDesign, *, dtype=np.float64, name: str = "gpc") -> GpcController:
     """The controller object of one method design, with the config's window, τ rule and limits."""
     g, a = cfg.gpc, cfg.actuator
-    return GpcController(md.table, u_min=a.u_min, u_max=a.u_max, scheduled=md.scheduled,
+    ctrl = GpcController(md.table, u_min=a.u_min, u_max=a.u_max, scheduled=md.scheduled,
                          window=g.schedule_window, tau_source=g.schedule_tau, d_min=g.d_min, d_max=g.d_max,
                          buffer_delay=md.buffer_delay, dtype=dtype, name=name)
+    ctrl.set_operating_point(cfg.model.u0, cfg.model.y0)  # what a reset with a non-finite argument falls back to
+    return ctrl

@@ -515,7 +515,7 @@ def twin_outputs(twin, y, tau, new, r, *, u0: float = 0.0, y0: float = 0.0,
     with np.errstate(over="ignore", invalid="ignore"):  # huge finite inputs overflow on purpose
         for k in range(n):
             u[k] = twin.step(y[k], int(tau[k]), bool(new[k]), r[k])
-            delay[k], row[k], status[k] = twin.active_delay, twin.row, twin.status
+            delay[k], row[k], status[k] = twin.active_delay, twin.row, twin.out_status
             if st is not None:
                 w = twin.window
                 s = st[k]
