@@ -176,6 +176,11 @@ def cmd_compare(args) -> int:
     finally:
         bar.close()
     files = comparison_files(comp, args.out)
+    if args.mdf:
+        from .compare_traces import comparison_traces
+        from .mdf import mdf_bytes
+
+        files[Path(args.out) / "traces.mf4"] = mdf_bytes(comparison_traces(comp))
     report = None
     if validating:
         bar = _Progress("validate")
@@ -262,9 +267,19 @@ def cmd_verify(args) -> int:
         _warn(f"--long {args.long}: the long run is shorter than the 100,000 samples the verification asks for")
     targets = None if args.target is None else tuple(t.strip() for t in args.target.split(",") if t.strip())
     rep = verify_c_dir(cfg, args.c_dir, arm=args.arm, long_n=args.long, update_golden=args.update_golden,
-                       targets=targets)
+                       targets=targets, static=args.static == "on", traces=args.mdf)
+    if args.static == "off":
+        rep.notes.append("static rules and proof not run (--static off)")
     sys.stdout.write(summary_table(rep))
     files = report_files(rep, args.out)
+    if args.mdf:
+        from verify.traces import sil_traces
+
+        from .mdf import mdf_bytes
+
+        groups = [g for v in rep.variants for g in sil_traces(v.variant.prefix, v.traces, cfg.T,
+                                                               cfg.model.y_unit, cfg.model.u_unit)]
+        files[Path(args.out) / "traces.mf4"] = mdf_bytes(groups)
     write_files_atomic(files)
     print(f"wrote {', '.join(str(p) for p in files)}")
     return EXIT_OK if rep.ok else EXIT_FAIL
@@ -331,6 +346,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--identified", type=Path, default=None,
                    help="identified design for the physical simulator (default: compare.identified_config, "
                         "else <config>_identified.toml)")
+    p.add_argument("--mdf", action="store_true",
+                   help="also write traces.mf4 (ASAM MDF 4.10): each case's example run per controller")
     p.add_argument("--require", action="store_true",
                    help="exit 1 when the configured controller misses a requirement of --config's "
                         "[requirements] (judged on the physical simulator, else on the ARX model)")
@@ -366,6 +383,11 @@ def _parser() -> argparse.ArgumentParser:
                         "cortex-m3, cortex-m0 (default: all; --arm says whether missing tools skip or fail)")
     p.add_argument("--update-golden", action="store_true",
                    help="rewrite verify/golden/ from this run when every check passes")
+    p.add_argument("--mdf", action="store_true",
+                   help="also write traces.mf4 (ASAM MDF 4.10): every SIL run's inputs, the C's outputs, the plant")
+    p.add_argument("--static", choices=("on", "off"), default="on",
+                   help="MISRA C:2012, clang-tidy, gcc -fanalyzer and the Frama-C proof of the folder (default: "
+                        "on; off skips them for quick iterations)")
     p.add_argument("--elf", type=Path, default=None, metavar="FIRMWARE.elf",
                    help="image mode: compare the gain table in this linked image with the design, bit for bit "
                         "(no SIL run); with --hex, only the table's address is taken from it")

@@ -122,6 +122,18 @@ def summary_table(rep: VerifyReport) -> str:
                 if not c.ok:
                     out.append(f"REGRESSION {name} {s.scenario}: closed loop {c.a} vs {c.b} beyond its bound "
                                f"(|Δu| {_g(c.worst_du)} > {_g(c.bound_du)} or |Δy| {_g(c.worst_dy)} > {_g(c.bound_dy)})")
+    a = rep.assurance
+    if a is not None:
+        if a.skipped:
+            out.append(f"static  {a.skipped}")
+        for t in a.tools:
+            out.append(f"static  {t.summary()}")
+            out += [f"UNDOCUMENTED {t.tool}: {f.text()}" for f in t.undocumented]
+            out += [f"STALE   {t.tool}: {e}" for e in t.stale]
+        for p in a.proofs:
+            out.append(f"proof   {p.summary()}")
+            out += [f"NOT PROVED {p.prefix}: {prop}" for prop in p.not_proved()]
+        out += [f"static  FAILED to run: {f}" for f in a.failures]
     out.append(f"ARM: {rep.arm}")
     out.append(("PASS" if rep.ok else "FAIL") + f": {sum(len(v.scenarios) for v in rep.variants)} scenario runs, "
                f"{sum(s.ran for v in rep.variants for s in v.scenarios)} samples, {rep.seconds:.1f} s")
@@ -267,6 +279,10 @@ def report_markdown(rep: VerifyReport) -> str:
           "including the rounding of y, r and the stored increments and the plant's float64 recursion, "
           "propagated by the ℓ1 norms of A/P, S/P, B/P and RΔ/P, P = AΔR + q^(−1−d)BS. "
           "Details: `verify/regression.py`.", ""]
+    if rep.assurance is not None:
+        from .static.assurance import assurance_markdown
+
+        L += assurance_markdown(rep.assurance).splitlines() + [""]
     if rep.notes:
         L += ["## Notes", ""] + [f"- {n}" for n in rep.notes] + [""]
     return "\n".join(L)
@@ -329,8 +345,15 @@ def report_json(rep: VerifyReport) -> str:
                 "directed_mismatches": [m.to_dict() for _, _, m in v.directed if m is not None]},
             "scenarios": [_scenario_dict(s) for s in v.scenarios],
         } for v in rep.variants],
+        "assurance": None if rep.assurance is None else _assurance_dict(rep.assurance),
     }
     return json.dumps(_clean(data), indent=2) + "\n"
+
+
+def _assurance_dict(a) -> dict:
+    from .static.assurance import assurance_dict
+
+    return assurance_dict(a)
 
 
 def report_files(rep: VerifyReport, out_dir: Path | str) -> dict[Path, str]:

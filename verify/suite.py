@@ -109,6 +109,7 @@ class VariantResult:
     directed: list = field(default_factory=list)   # (name, samples, Mismatch or None) of the open-loop vectors
     directed_seqs: list = field(default_factory=list)  # (name, u0, y0, [(y, tau, new, r), ...]) of those vectors
     structural: object = None                      # verify.structural.StructuralReport
+    traces: dict = field(default_factory=dict)     # scenario -> verify.sil.SilRun, kept when asked (--mdf)
     structural_note: str = ""
     pil: object = None                             # verify.pil.PilReport (bare-metal Cortex-M under qemu-system)
     pil_note: str = ""
@@ -153,10 +154,12 @@ class VerifyReport:
     arm: str
     seconds: float
     notes: list[str] = field(default_factory=list)
+    assurance: object = None  # verify.static.assurance.AssuranceReport, when the static checks ran
 
     @property
     def ok(self) -> bool:
-        return bool(self.variants) and all(v.ok for v in self.variants)
+        return (bool(self.variants) and all(v.ok for v in self.variants)
+                and (self.assurance is None or self.assurance.ok))
 
     @property
     def exit_status(self) -> int:
@@ -216,7 +219,7 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
                  golden: bool = True, update_golden: bool = False, golden_dir: Path | str = GOLDEN_DIR,
                  coverage: bool = True, targets: tuple[str, ...] | None = None,
                  build_root: Path | str = DEFAULT_BUILD_ROOT,
-                 timeout: Timeout | None = None,
+                 timeout: Timeout | None = None, static: bool = False, traces: bool = False,
                  progress: Callable[[str], None] | None = None) -> VerifyReport:
     """Verify the generated C in ``c_dir`` against the design of ``cfg``.
 
@@ -253,6 +256,13 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
         Time allowed to each phase of the host checks (a scenario, a vector,
         ...) before the C is taken to hang (default
         :data:`verify.isolation.DEFAULT_TIMEOUT`: 60 s + 2 ms per sample).
+    traces : bool
+        Keep every bit-exact SIL run in ``VariantResult.traces`` (for ``--mdf``).
+    static : bool
+        Also run the static rules and the proof on the folder
+        (:mod:`verify.static.assurance`; ``codegen verify`` does unless
+        ``--static off``); a finding not in the deviation record, a property
+        not proved or a tool that cannot run fails.
     progress : callable, optional
         Called with a short line per scenario.
 
@@ -314,6 +324,8 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
                          path if golden and path.is_file() else None, golden and update_golden)
         out = run_isolated(_host_checks, task, timeout=timeout)
         runs, new_golden = _take_host_checks(vr, out, scenarios)
+        if traces:
+            vr.traces = runs
         for res in vr.scenarios:
             run = runs.get(res.scenario)
             if run is not None and arm_on:
@@ -348,8 +360,13 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
         vr.pil, vr.pil_note = _pil(c_dir, v, cfg, runs, arm if pil_targets else "off", pil_targets)
         if coverage and vr.fault is None and vr.coverage is not None:
             vr.structural, vr.structural_note = _structural(c_dir, v, cfg, runs, vr.directed_seqs, build_root, arm)
+    assurance = None
+    if static:
+        from .static.assurance import assure
+
+        assurance = assure(c_dir, [vr.variant for vr in results], progress=progress)
     return VerifyReport(str(cfg.source), str(c_dir), plant_kind, results, arm_text,
-                        time.perf_counter() - t_start, notes)
+                        time.perf_counter() - t_start, notes, assurance)
 
 
 # --- the host checks, in the child process (verify.isolation) ----------------------------------
