@@ -230,6 +230,30 @@ def cmd_can_bound(args) -> int:
           f"of the analysis")
     return EXIT_OK
 
+
+def cmd_can_c(args) -> int:
+    # The message set and the loop's roles are can-bound's ([can] of --config, else the default);
+    # the config's units and actuator limits are what the signals must carry.
+    cfg = _load(args)
+    from .canframes import DEFAULT_DBC, check_can_c, can_spec_of_config, load_loop_frames, write_can_c
+
+    spec = can_spec_of_config(args.config)
+    dbc = args.dbc or spec.dbc or DEFAULT_DBC
+    load_loop_frames(dbc, spec, y_unit=cfg.model.y_unit, u_unit=cfg.model.u_unit,
+                     u_range=(cfg.actuator.u_min, cfg.actuator.u_max))
+    if args.check:
+        diff = check_can_c(dbc, args.out, spec)
+        if diff:
+            sys.stdout.write(diff)
+            print(f"codegen: {args.out} differs from what {dbc} generates; run `codegen can-c` and commit the result",
+                  file=sys.stderr)
+            return EXIT_FAIL
+        print(f"{args.out} is up to date")
+        return EXIT_OK
+    for path in write_can_c(dbc, args.out, spec):
+        print(f"wrote {path}")
+    return EXIT_OK
+
 def cmd_build(args) -> int:
     cfg = _load(args)  # before the heavy imports: a bad config fails fast
     from .build import build, check
@@ -309,6 +333,23 @@ def _verify_image(args, cfg) -> int:
     return EXIT_OK if rep.ok else EXIT_FAIL
 
 
+def cmd_a2l(args) -> int:
+    cfg = _load(args)  # before the heavy imports: a bad config fails fast
+    from .a2l import a2l_file, default_out
+    from .files import write_text_atomic
+
+    out = args.out or default_out(cfg)
+    res = a2l_file(cfg, args.elf, instance=args.instance, outputs=args.outputs, name=Path(out).name)
+    write_text_atomic(out, res.text)
+    for note in res.notes:
+        _warn(note)
+    where = ("placeholder addresses (0)" if res.placeholder
+             else f"addresses from {args.elf} ({res.byte_order}-endian), table at 0x{res.table_address:08x}")
+    print(f"wrote {out}: {res.characteristics} characteristics, {res.measurements} measurements "
+          f"(instance {res.instance}{f', outputs {res.outputs}' if res.outputs else ''}); {where}")
+    return EXIT_OK
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="codegen",
@@ -362,12 +403,33 @@ def _parser() -> argparse.ArgumentParser:
 
     add("can-bound", cmd_can_bound, "print the CAN delay bounds (eq. 12 and RTA) and the d_M they imply")
 
+    p = add("can-c", cmd_can_c, "generate the pack/unpack C of the loop's CAN frames from the DBC (cantools)")
+    p.add_argument("--dbc", type=Path, default=None,
+                   help="DBC file (default: can.dbc of --config, else configs/dq250.dbc)")
+    p.add_argument("--out", type=Path, default=Path("examples/ecu_task/can"),
+                   help="output folder (default: examples/ecu_task/can)")
+    p.add_argument("--check", action="store_true",
+                   help="write nothing; exit 1 with a unified diff when the output folder differs")
+
     p = add("build", cmd_build, "generate the controller C (header, step, gain tables) from the design")
     p.add_argument("--out", type=Path, default=Path("generated_c"), help="output folder (default: generated_c)")
     p.add_argument("--all", action="store_true",
                    help="emit every delay method side by side as <prefix>_gs, <prefix>_avg, <prefix>_id")
     p.add_argument("--check", action="store_true",
                    help="write nothing; exit 1 with a unified diff when the output folder differs")
+
+    p = add("a2l", cmd_a2l, "write the ASAP2 (A2L) description of the controller for INCA/CANape: gain table, "
+                             "instance state and outputs")
+    p.add_argument("--elf", type=Path, default=None, metavar="FIRMWARE.elf",
+                   help="linked image with DWARF (-g): addresses, sizes and byte order from it (default: "
+                        "placeholder addresses 0, to fill in with a2ltool --update)")
+    p.add_argument("--out", type=Path, default=None, metavar="FILE.a2l", help="output file (default: <prefix>.a2l)")
+    p.add_argument("--instance", default=None, metavar="PATH",
+                   help="C path of the controller instance, e.g. task.gpc (default: with --elf the one static "
+                        "object of type <prefix>_instance_t, else task.gpc of examples/ecu_task)")
+    p.add_argument("--outputs", default=None, metavar="PATH",
+                   help="C path of the step's outputs, e.g. task.last; '' leaves them out (default: as --instance "
+                        "for <prefix>_out_t, else task.last)")
 
     p = add("verify", cmd_verify, "verify the generated C bit for bit against the design in closed loop")
     p.add_argument("--c-dir", type=Path, default=Path("generated_c"),
