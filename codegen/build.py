@@ -8,6 +8,7 @@ from pathlib import Path
 from .config import Config
 from .delays import design_method
 from .deviations import RECORD_NAME
+from .errors import in_config
 from .files import write_files_atomic
 from .render import VARIANT_SUFFIXES, RenderError, render_context, render_deviation_record, render_variant
 
@@ -78,6 +79,11 @@ def variant_context(cfg: Config, method: str | None = None, prefix: str | None =
     prefix = cfg.codegen.prefix if prefix is None else prefix
     numeric_type = cfg.codegen.numeric_type if numeric_type is None else numeric_type
     md = design_method(cfg, method, check=analyse, analyse=analyse)
+    with in_config(cfg.source):
+        return _render_context(cfg, md, method, prefix, numeric_type, unroll)
+
+
+def _render_context(cfg: Config, md, method: str, prefix: str, numeric_type: str, unroll) -> dict:
     g = cfg.gpc
     return render_context(
         md.table, method=method, scheduled=md.scheduled, prefix=prefix, numeric_type=numeric_type,

@@ -220,6 +220,10 @@ def _sorted(messages: Iterable[CanMessage]) -> tuple[CanMessage, ...]:
 
 
 def _check_unique(messages: Sequence[CanMessage]) -> tuple[str, str] | None:
+    from .limits import limit
+
+    if len(messages) > limit("CAN messages"):
+        return "messages", f"{len(messages)} messages is over the limit of {limit('CAN messages')} (README, Limits)"
     names: dict[str, CanMessage] = {}
     ids: dict[tuple[int, bool], CanMessage] = {}
     for m in messages:
@@ -643,6 +647,9 @@ def load_dbc(path: str | Path) -> tuple[CanMessage, ...]:
         raise CanError(f"{path}: not a valid DBC file: {heard.messages[0]}")
     if not db.messages:
         raise CanError(f"{path}: holds no messages")
+    if len(db.messages) > limit("CAN messages"):
+        raise CanError(f"{path}: {len(db.messages)} messages is over the limit of {limit('CAN messages')} "
+                       f"(README, Limits)")
     out = []
     for msg in db.messages:
         if getattr(msg, "is_fd", False):

@@ -35,8 +35,9 @@ def _load(args, path=None):
 def cmd_design(args) -> int:
     cfg = _load(args)
     from .design import build_design, design_to_json
-    from .files import write_text_atomic
+    from .files import check_output, write_text_atomic
 
+    check_output(args.out, folder=False)
     design = build_design(cfg)
     _warn_slow_design(cfg)
     write_text_atomic(args.out, design_to_json(design))
@@ -48,11 +49,15 @@ def cmd_design(args) -> int:
 
 def cmd_simulate(args) -> int:
     cfg = _load(args)
-    from .files import write_files_atomic
+    from .files import check_output, write_files_atomic
     from .openloop import open_loop_files, run_open_loop
     from .plant import PlantModel
 
-    run = run_open_loop(cfg, input_kind=args.input, csv_path=args.csv)
+    check_output(args.out, folder=True)
+    if args.csv is not None and args.input not in (None, "csv"):
+        raise CodegenError(f"--csv: given with --input {args.input}; a CSV input is --input csv")
+    kind = "csv" if args.csv is not None else args.input  # --csv alone means the CSV input
+    run = run_open_loop(cfg, input_kind=kind, csv_path=args.csv)
     files = open_loop_files(run, Path(args.out))
     write_files_atomic(files)
     print(run.summary())
@@ -71,9 +76,13 @@ def cmd_identify(args) -> int:
 
     out = args.out or identified_path(args.config, cfg)
     if out.resolve() == Path(args.config).resolve():
-        print(f"codegen: error: {args.config}: compare.identified_config: identify would overwrite the config "
-              f"it reads; give --out", file=sys.stderr)
+        where = "--out" if args.out else f"{args.config}: compare.identified_config"
+        print(f"codegen: error: {where}: identify would overwrite the config it reads ({out}); name another file",
+              file=sys.stderr)
         return EXIT_USAGE
+    from .files import check_output
+
+    check_output(out, folder=False)
     result = identify_from_config(cfg)
     print(result.report())
     write_text_atomic(out, identified_config_text(cfg, result))
@@ -107,6 +116,50 @@ class _Progress:
             self.bar.close()
 
 
+def cmd_campaign(args) -> int:
+    # The spec names the base config (plant, [requirements], scenarios; --config when it names none)
+    # and the design (controllers); see codegen.campaign.spec.
+    from .campaign.executors import check_options
+    from .campaign.spec import load_spec
+
+    spec = load_spec(args.spec, default_config=args.config)  # before any design: a bad spec fails fast
+    check_options(args.executor, args.workers, args.scheduler)
+    from .campaign.plan import make_plan
+    from .campaign.run import check_out_dir
+    from .files import write_folder_atomic
+
+    out = check_out_dir(args.out)
+    plan = make_plan(spec)
+    if args.replay is not None:
+        from .campaign.replay import replay, replay_files, replay_folder
+
+        rep = replay(plan, args.replay, out)
+        folder = out / "replay" / replay_folder(args.replay)
+        write_folder_atomic(folder, replay_files(rep, plan))
+        print(f"replayed {rep.run_id}: {rep.recorded} to the recorded row; wrote {folder}")
+        return EXIT_FAIL if rep.recorded.startswith("differs") else EXIT_OK
+    from .campaign.executors import open_executor
+    from .campaign.report import report_files, summary_lines
+    from .campaign.results import load_rows
+    from .campaign.run import run_campaign
+
+    bar = _Progress("campaign")
+    try:
+        with open_executor(args.executor, args.workers, args.scheduler) as ex:
+            run = run_campaign(plan, out, ex, resume=args.resume, progress=bar)
+    finally:
+        bar.close()
+    rows = load_rows(plan, out)
+    files = report_files(plan, rows)
+    write_folder_atomic(out, files)
+    print(f"{spec.rows:,} closed-loop runs in {plan.n_chunks} chunks on {ex.description}: {run.ran} run, "
+          f"{run.kept} kept, {run.wall_s:.1f} s")
+    for line in summary_lines(plan, rows):
+        print(line)
+    print(f"wrote {', '.join(sorted(files))} and {plan.n_chunks} chunk files to {args.out}")
+    return EXIT_OK
+
+
 def cmd_tune(args) -> int:
     # Like compare: --config brings [requirements], [compare], [compare.spread]
     # and [tune]; the identified config the model the candidates are built from.
@@ -120,6 +173,9 @@ def cmd_tune(args) -> int:
     design = _load(args, ident)
     check_validation(cfg, design)
     out = args.out or ident
+    from .files import check_output
+
+    check_output(out, folder=False)
     bars: dict[str, _Progress] = {}
 
     def progress(stage: str, done: int, total: int) -> None:
@@ -153,7 +209,10 @@ def cmd_compare(args) -> int:
                                         verdict_markdown)
     from .campaign.validation import check_validation
 
+    from .files import check_output
+
     runs, scenario = check_options(cfg, args.runs, args.scenario)
+    check_output(args.out, folder=True)
     ident = args.identified or identified_path(args.config, cfg)
     identified, skipped = None, None
     if args.identified is not None or ident.exists():
@@ -167,7 +226,6 @@ def cmd_compare(args) -> int:
     if validating:
         check_validation(cfg, identified)
     judged = identified if identified is not None else cfg
-    _warn_slow_design(dataclasses.replace(judged, requirements=cfg.requirements), f"{Path(judged.source).name}: ")
 
     bar = _Progress("compare")
     try:
@@ -175,6 +233,8 @@ def cmd_compare(args) -> int:
                        identified_name=ident.name if identified is not None else None, skipped=skipped)
     finally:
         bar.close()
+    # After the designs succeeded: a design error is then the only line.
+    _warn_slow_design(dataclasses.replace(judged, requirements=cfg.requirements), f"{Path(judged.source).name}: ")
     files = comparison_files(comp, args.out)
     if args.mdf:
         from .compare_traces import comparison_traces
@@ -257,9 +317,11 @@ def cmd_can_c(args) -> int:
 def cmd_build(args) -> int:
     cfg = _load(args)  # before the heavy imports: a bad config fails fast
     from .build import build, check
+    from .files import check_output
 
-    _warn_slow_design(cfg)
     if args.check:
+        if not Path(args.out).is_dir():
+            raise CodegenError(f"{args.out}: no such folder to check; run `codegen build --out {args.out}` first")
         diff = check(cfg, args.out, all_variants=args.all)
         if diff:
             sys.stdout.write(diff)
@@ -268,7 +330,10 @@ def cmd_build(args) -> int:
             return EXIT_FAIL
         print(f"{args.out} is up to date")
         return EXIT_OK
-    for path in build(cfg, args.out, all_variants=args.all):
+    check_output(args.out, folder=True)
+    paths = build(cfg, args.out, all_variants=args.all)
+    _warn_slow_design(cfg)  # after the design succeeded: an unstable one is the error, alone
+    for path in paths:
         print(f"wrote {path}")
     return EXIT_OK
 
@@ -282,6 +347,9 @@ def cmd_verify(args) -> int:
     if args.long < 0:
         raise CodegenError(f"--long: must be >= 0 samples (got {args.long})")
     check_flag("--long", args.long, "verify --long")
+    from .files import check_output
+
+    check_output(args.out, folder=True)
     from verify.report import report_files, summary_table
     from verify.suite import verify_c_dir
 
@@ -290,6 +358,8 @@ def cmd_verify(args) -> int:
     if args.long < 100_000:
         _warn(f"--long {args.long}: the long run is shorter than the 100,000 samples the verification asks for")
     targets = None if args.target is None else tuple(t.strip() for t in args.target.split(",") if t.strip())
+    if targets == ():
+        raise CodegenError(f"--target: names no target (got {args.target!r})")
     rep = verify_c_dir(cfg, args.c_dir, arm=args.arm, long_n=args.long, update_golden=args.update_golden,
                        targets=targets, static=args.static == "on", traces=args.mdf)
     if args.static == "off":
@@ -350,13 +420,21 @@ def cmd_a2l(args) -> int:
     return EXIT_OK
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the tool's one-line error (no usage block), exit status 2."""
+
+    def error(self, message: str):  # type: ignore[override]
+        print(f"codegen: error: {self.prog}: {' '.join(message.split())} (see {self.prog} --help)", file=sys.stderr)
+        sys.exit(EXIT_USAGE)
+
+
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="codegen",
         description="Design, generate and verify the networked GPC of an electro-hydraulic wet clutch.",
     )
     parser.add_argument("--version", action="version", version=f"codegen {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
 
     def add(name: str, func, help_text: str) -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=help_text, description=help_text)
@@ -392,6 +470,20 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--require", action="store_true",
                    help="exit 1 when the configured controller misses a requirement of --config's "
                         "[requirements] (judged on the physical simulator, else on the ARX model)")
+
+    p = add("campaign", cmd_campaign, "run a robustness campaign (parameter draws x network cases x design "
+                                       "variants x scenarios) on the physical simulator, in chunks, locally or on Dask")
+    p.add_argument("--spec", type=Path, required=True, metavar="FILE.toml", help="campaign spec (see README)")
+    p.add_argument("--out", type=Path, default=Path("campaign_out"), help="output folder (default: campaign_out)")
+    p.add_argument("--executor", choices=("local", "dask"), default="local",
+                   help="local processes (default) or dask.distributed")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="Dask scheduler, e.g. tcp://host:8786 (default: start a LocalCluster)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="local processes or LocalCluster workers (default: the cores available)")
+    p.add_argument("--resume", action="store_true", help="keep the chunks already in --out; run the others")
+    p.add_argument("--replay", default=None, metavar="RUN_ID",
+                   help="rerun one run (variant/network/scenario/draw) with its signals and a figure")
 
     p = add("tune", cmd_tune, "search the buffered GPC's horizons, lambda, T-filter and buffer delay on the "
                                "physical simulator against the requirements; write the tuned config")
@@ -479,6 +571,13 @@ def main(argv: list[str] | None = None) -> int:
             return EXIT_USAGE
         except MemoryError:
             print("codegen: error: out of memory; reduce the sizes (README, Limits)", file=sys.stderr)
+            return EXIT_USAGE
+        except ValueError as exc:
+            # numpy.linalg.LinAlgError: a numerical solve on values the checks let through failed.
+            if type(exc).__name__ != "LinAlgError":
+                raise
+            print(f"codegen: error: {args.config}: a linear solve failed ({_one_line(exc)}); the plant or model "
+                  f"values are outside what the numerics can handle", file=sys.stderr)
             return EXIT_USAGE
 
 

@@ -591,7 +591,15 @@ def _check_ranges(cfg: Config, where: str) -> None:
             raise _fail(where, key, reason)
 
     p = cfg.plant
-    need(cfg.T > 0, "sampling.T", f"must be > 0 s (got {cfg.T!r})")
+    need(1e-6 <= cfg.T <= 1.0, "sampling.T", f"must be in [1e-6, 1] s (got {cfg.T!r})")
+    for f in dataclasses.fields(PlantParams):
+        default, v = f.default, getattr(p, f.name)
+        if not isinstance(default, float):
+            continue
+        # Table 1 scaled by up to 10^6 either way: beyond, the simulator's stiff solve loses all precision.
+        ok = (v == 0.0 or 1e-6 * default <= abs(v) <= 1e6 * default) if default > 0 else abs(v) <= 1e6
+        need(ok, f"plant.{f.name}", f"{v!r} is outside 1e-6..1e6 x Table 1's {default!r}"
+             if default > 0 else f"{v!r} is outside [-1e6, 1e6]")
     positive = ["M_v", "beta_e", "omega_1", "omega_2", "omega_3", "K_1", "K_2", "K_q", "V_C", "V_D",
                 "V_t", "C", "D", "M_p", "V_L", "A_t", "K", "k_b", "L", "R", "K_3"]
     for name in positive:
@@ -619,7 +627,10 @@ def _check_ranges(cfg: Config, where: str) -> None:
     need(ident.bit_hold >= 1, "identification.bit_hold", f"must be >= 1 (got {ident.bit_hold})")
     need(ident.na >= 1, "identification.na", f"must be >= 1 (got {ident.na})")
     need(ident.nb >= 1, "identification.nb", f"must be >= 1 (got {ident.nb})")
-    need(ident.nk >= 1, "identification.nk", f"must be >= 1 (got {ident.nk})")
+    need(1 <= ident.nk <= 1000, "identification.nk", f"must be in 1..1000 (got {ident.nk})")
+    need(1 <= ident.validation_seed <= 2 ** ident.prbs_bits - 1, "identification.validation_seed",
+         f"must be in 1..2^prbs_bits - 1 = {2 ** ident.prbs_bits - 1} (a PRBS register start; got "
+         f"{ident.validation_seed})")
     need(ident.settle_time >= 0, "identification.settle_time", f"must be >= 0 (got {ident.settle_time!r})")
 
     g = cfg.gpc
@@ -686,7 +697,8 @@ def _check_ranges(cfg: Config, where: str) -> None:
          "no spread plants, but requirements.robust_* are checked; name parameters or set those bounds to inf")
     need(1 <= sp.runs <= 100_000, "compare.spread.runs", f"must be in 1..100000 (got {sp.runs})")
     tu = cfg.tune
-    for key, lo, hi, integer in (("hc", 1, 1000, True), ("hp_after_delay", 1, 10_000, True), ("lam", 0, 1e12, False),
+    for key, lo, hi, integer in (("hc", 1, limit("gpc.hc"), True), ("hp_after_delay", 1, limit("gpc.hp_after_delay"), True),
+                                 ("lam", 0, 1e12, False),
                                  ("t_root", 0, 0.999, False), ("t_order", 0, 6, True),
                                  ("buffer_delay", -1, 1000, True), ("design_delay_offset", 0, 1000, True)):
         name = _TOML_NAMES.get(key, key)
@@ -704,9 +716,8 @@ def _check_ranges(cfg: Config, where: str) -> None:
     a = cfg.actuator
     need(a.u_max > a.u_min, "actuator.u_max", f"must exceed actuator.u_min (got {a.u_max!r} <= {a.u_min!r})")
     if cfg.codegen.numeric_type == "float32":
-        for key in ("u_min", "u_max"):
-            v = getattr(a, key)
-            need(abs(v) <= _FLOAT32_MAX, f"actuator.{key}",
+        for key, v in (("actuator.u_min", a.u_min), ("actuator.u_max", a.u_max), ("model.y0", m.y0)):
+            need(abs(v) <= _FLOAT32_MAX, key,
                  f"{v!r} is outside float32's finite range (codegen.numeric_type = \"float32\")")
     for key, v in (("model.u0", m.u0), ("identification.u0", ident.u0), ("simulate.u_initial", cfg.simulate.u_initial),
                    ("simulate.u_final", cfg.simulate.u_final), ("simulate.prbs_low", cfg.simulate.prbs_low),
@@ -724,7 +735,13 @@ def _check_ranges(cfg: Config, where: str) -> None:
     need(c.numeric_type in ("float32", "float64"), "codegen.numeric_type",
          f"must be \"float32\" or \"float64\" (got {c.numeric_type!r})")
     why = check_c_identifier(c.prefix)
-    need(why is None, "codegen.prefix", f"{c.prefix!r} {why}")
+    need(why is None, "codegen.prefix", f"{c.prefix[:40]!r} {why}")
+    from .render import RenderError, check_prefix  # the generator's own rules, so build cannot refuse it later
+
+    try:
+        check_prefix(c.prefix)
+    except RenderError as exc:
+        raise _fail(where, "codegen.prefix", str(exc)) from None
 
     s = cfg.simulate
     need(s.input in ("step", "prbs", "csv"), "simulate.input",
@@ -792,6 +809,8 @@ def load_config(path: str | Path) -> Config:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        raise ConfigError(f"{path}: not valid TOML: {' '.join(str(exc).split())[:200]}") from None
     except RecursionError:
         raise ConfigError(f"{path}: document: nested deeper than {limit('TOML nesting')} levels") from None
     try:

@@ -13,12 +13,13 @@ from __future__ import annotations
 
 import ctypes
 import errno
+import hashlib
 import os
 import shutil
 import tempfile
 from pathlib import Path
 
-__all__ = ["OutputError", "write_files_atomic", "write_text_atomic", "write_folder_atomic"]
+__all__ = ["OutputError", "write_files_atomic", "write_text_atomic", "write_folder_atomic", "check_output"]
 
 _AT_FDCWD = -100
 _RENAME_EXCHANGE = 2
@@ -68,17 +69,13 @@ def write_folder_atomic(folder: Path | str, files: dict[Path | str, bytes | str]
     for p in rel:
         if p.is_absolute() or ".." in p.parts or not p.parts:
             raise OutputError(f"{root / p}: outside the output folder {root}")
-    if os.path.lexists(root) and not root.is_dir():
-        raise OutputError(f"{root}: exists and is not a folder")
-    cwd = Path.cwd().absolute()
-    if root == cwd or root in cwd.parents:
-        raise OutputError(f"{folder}: holds the current folder, which cannot be replaced as a whole; "
-                          f"name an output folder of its own")
+    check_output(folder, folder=True)
     root = root.resolve()  # a symlinked output folder: replace the folder it points to
     try:
         root.parent.mkdir(parents=True, exist_ok=True)
         _remove_dead_stages(root)
-        stage = Path(tempfile.mkdtemp(prefix=f".{root.name}.{os.getpid()}.", suffix=".stage", dir=root.parent))
+        stage = Path(tempfile.mkdtemp(prefix=f"{_stage_prefix(root)}{os.getpid()}.", suffix=".stage",
+                                      dir=root.parent))
     except OSError as exc:
         raise _output_error(exc) from None
     try:
@@ -107,6 +104,44 @@ def write_folder_atomic(folder: Path | str, files: dict[Path | str, bytes | str]
         raise
 
 
+def check_output(path: Path | str, *, folder: bool) -> None:
+    """Raise :class:`OutputError` now when ``path`` cannot take the output (call it before long work).
+
+    A folder output must not be an existing non-folder, nor the current folder
+    or one holding it (the swap would move the shell's folder away); a file
+    output must not be a folder or a device, pipe or socket (it would be
+    replaced by a plain file). Either needs its nearest existing parent to be
+    a writable folder.
+    """
+    p = Path(path)
+    if folder:
+        if os.path.lexists(p) and not p.is_dir():
+            raise OutputError(f"{p}: exists and is not a folder")
+        real, cwd = p.resolve(), Path.cwd().resolve()
+        if real == cwd or real in cwd.parents:
+            raise OutputError(f"{p}: holds the current folder, which cannot be replaced as a whole; "
+                              f"name an output folder of its own")
+    else:
+        if p.is_dir():
+            raise OutputError(f"cannot write {p}: is a folder")
+        if os.path.lexists(p) and p.exists() and not p.resolve().is_file():
+            raise OutputError(f"cannot write {p}: not a regular file (a device, pipe or socket is not replaced)")
+    if len(p.absolute().name.encode()) > 255:
+        raise OutputError(f"cannot write {p}: the name is longer than 255 bytes")
+    parent = p.absolute().parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise OutputError(f"cannot write {p}: {parent} is not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(f"cannot write {p}: {parent} is not writable")
+
+
+def _stage_prefix(root: Path) -> str:
+    # Short and fixed-length whatever the folder's name (a 255-byte name would overflow otherwise).
+    return f".cg-{hashlib.sha256(os.fsencode(root.name)).hexdigest()[:10]}."
+
+
 def _blob(data: bytes | str) -> bytes:
     return data.encode("utf-8") if isinstance(data, str) else data
 
@@ -130,12 +165,12 @@ def _write_synced(path: Path, blob: bytes) -> None:
 
 
 def _write_one(path: Path, blob: bytes) -> None:
-    if path.is_dir():
-        raise OutputError(f"cannot write {path}: is a folder")
+    check_output(path, folder=False)
+    path = path.resolve() if path.is_symlink() else path  # a symlinked file: replace the file it points to
     tmp = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        fd, tmp = tempfile.mkstemp(prefix=".cg-", suffix=".tmp", dir=path.parent)
         with os.fdopen(fd, "wb") as fh:
             fh.write(blob)
             fh.flush()
@@ -236,7 +271,7 @@ def _exchange_by_renames(a: Path, b: Path) -> None:
 
 def _remove_dead_stages(root: Path) -> None:
     """Remove staging folders of ``root`` whose process has ended (a run killed before it cleaned up)."""
-    prefix = f".{root.name}."
+    prefix = _stage_prefix(root)
     for entry in root.parent.iterdir():
         name = entry.name
         if not (name.startswith(prefix) and (name.endswith(".stage") or name.endswith(".stage.old"))):

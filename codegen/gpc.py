@@ -286,7 +286,7 @@ def _shared(A: np.ndarray, B: np.ndarray, hc: int, hi_after_delay: int, hp_after
             G[r, m] = g[jr - 1 - m]
     M = G.T @ G + lam * np.eye(hc)
     if not np.all(np.isfinite(M)):
-        raise DesignError("the prediction matrix G is not finite (model series diverged)", field="model.A")
+        raise DesignError("the prediction matrix G is not finite (model series diverged)", field="model")
     cond = np.linalg.cond(M)
     if not cond < _MAX_COND:
         raise DesignError(

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import stat
 from pathlib import Path
 
 from .errors import CodegenError
@@ -25,11 +27,17 @@ def read_capped(path: str | Path, cap: int) -> bytes:
         When the file cannot be read, is a folder, or holds more than ``cap`` bytes.
     """
     p = Path(path)
+    if "\x00" in str(p):
+        raise InputError(f"{str(p)!r}: the path holds a NUL character")
     try:
+        mode = os.stat(p).st_mode
+        if stat.S_ISDIR(mode):
+            raise InputError(f"{p}: is a folder, not a file")
+        if not stat.S_ISREG(mode):
+            # A FIFO would block until a writer comes, a device never ends: only plain files are read.
+            raise InputError(f"{p}: not a regular file")
         with open(p, "rb") as fh:
             blob = fh.read(cap + 1)
-    except IsADirectoryError:
-        raise InputError(f"{p}: is a folder, not a file") from None
     except OSError as exc:
         raise InputError(f"{p}: cannot read: {exc.strerror or exc}") from None
     if len(blob) > cap:

@@ -74,7 +74,7 @@ def read_input_csv(path: Path, T: float, value_range: tuple[float, float] | None
         lo, hi = value_range
         bad = np.flatnonzero((v < lo) | (v > hi))
         if bad.size:
-            raise ConfigError(f"{path}: row {int(bad[0]) + 1} of data: {v[bad[0]]!r} {unit} is outside the "
+            raise ConfigError(f"{path}: row {int(bad[0]) + 1} of data: {float(v[bad[0]])!r} {unit} is outside the "
                               f"plant's input range [{lo:g}, {hi:g}] {unit}")
     n = (t[-1] - t[0]) / T
     if n > limit("simulate.duration"):
@@ -115,6 +115,10 @@ def run_open_loop(cfg: Config, input_kind: str | None = None, csv_path: Path | N
     sim = Simulator(plant, cfg.T)
     res = sim.run(u, input_kind=kind)
     states = np.asarray(res.z)
+    if not np.all(np.isfinite(states)):
+        k = int(np.argmax(~np.all(np.isfinite(states), axis=1)))
+        raise ConfigError(f"{cfg.source}: plant: the simulation left the finite range at sample {k} "
+                          f"(t = {k * cfg.T:g} s); the plant parameters or T are outside what it can integrate")
     t = np.arange(states.shape[0]) * cfg.T
     return OpenLoopRun(t=t, u=u, input_kind=kind, states=states, Q_L=np.asarray(res.Q_L),
                        phase=np.asarray(res.phase), description=description)

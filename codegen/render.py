@@ -311,7 +311,8 @@ def render_context(table: RstTable, *, method: str, scheduled: bool, prefix: str
             raise RenderError("the design holds a non-finite coefficient")
         out = arr.astype(np_type)
         if not np.all(np.isfinite(out)):
-            raise RenderError(f"a coefficient overflows {numeric_type}")
+            raise RenderError(f"a coefficient overflows {numeric_type} (gains of order 1/B: a model gain "
+                              f"or a lambda too small for this type)", field="model.B")
         return out.astype(np.float64).tolist()
 
     T = rounded(table.T)

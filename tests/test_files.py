@@ -44,7 +44,7 @@ def _state(out: Path) -> str:
 
 
 def _stages(out: Path) -> list[str]:
-    return sorted(p.name for p in out.parent.iterdir() if p.name.startswith(f".{out.name}."))
+    return sorted(p.name for p in out.parent.iterdir() if p.name.startswith(".cg-"))
 
 
 def test_the_set_is_replaced_and_the_users_other_files_stay_the_same_files(tmp_path):

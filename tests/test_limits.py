@@ -58,7 +58,7 @@ def test_a_config_over_the_file_cap_or_a_device_is_refused_without_reading_it_al
     big.write_text(text + "#" * (limit("config file") - len(text.encode()) + 1))
     with pytest.raises(ConfigError, match="larger than the 1 MiB limit"):
         load_config(big)
-    with pytest.raises(ConfigError, match="/dev/zero: larger than the 1 MiB limit"):
+    with pytest.raises(ConfigError, match="/dev/zero: not a regular file"):
         load_config("/dev/zero")
     with pytest.raises(ConfigError, match="is a folder"):
         load_config(tmp_path)

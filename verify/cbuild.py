@@ -45,7 +45,18 @@ BUILDER_VERSION = 1  # part of the cache key: bump when the build recipe changes
 OPT_FLAGS = ("-O2", "-std=c99", "-ffp-contract=off")
 STRICT_FLAGS = ("-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wdouble-promotion", "-Wshadow",
                 "-Wcast-qual", "-Wfloat-equal", "-Werror")
-DEFAULT_BUILD_ROOT = Path("build") / "cffi"
+
+def _cache_root() -> Path:
+    """The build cache: $CODEGEN_CACHE, else $XDG_CACHE_HOME/clutch-gpc-codegen, else ~/.cache/... (never the
+    current folder: a verify run must write nothing but its report)."""
+    env = os.environ.get("CODEGEN_CACHE")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "clutch-gpc-codegen"
+
+
+DEFAULT_BUILD_ROOT = _cache_root() / "cffi"
 
 _loaded: dict[Path, ModuleType] = {}
 
