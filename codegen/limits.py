@@ -39,6 +39,8 @@ LIMITS: tuple[Limit, ...] = (
           "(/dev/zero) cannot fill memory"),
     Limit("delay trace, input CSV", 64 * _MIB, "bytes", "2.5 million rows of 'sc, ca' or 't, value'"),
     Limit("DBC file", 16 * _MIB, "bytes", "a vehicle's full message set is well under 1 MiB"),
+    Limit("CAN messages", 100, "messages", "of a DBC or [can] table: the response-time analysis grows faster "
+          "than linearly (200 messages took 8 s here, 800 took 69 s)"),
     Limit("TOML nesting", 8, "levels", "a config nests at most 3 (a list in a table in a table); deeper input "
           "would exhaust the parser's stack"),
     Limit("gain table", 64 * 1024, "bytes", "rows x (2 + na + nb + d_max) x sizeof(real) must fit one 64 KiB "
@@ -51,6 +53,7 @@ LIMITS: tuple[Limit, ...] = (
           "bounds (hc 200, d_max 125) took 16 s and 0.8 GB here"),
     Limit("gpc.buffered_design_delay", 1000, "samples", "as gpc.d_max"),
     Limit("model.A, model.B", 21, "coefficients", "orders up to 20; identification fits 2-4"),
+    Limit("identification.na, nb", 20, "", "the ARX orders the identification fits (as model.A, model.B)"),
     Limit("trace entries", 1_000_000, "samples", "1000 s of recorded delays at 1 ms"),
     Limit("simulate.duration", 1_000_000, "samples", "duration / T: the open-loop CSV is about 250 bytes a "
           "sample (250 MB at the bound)"),
@@ -63,6 +66,18 @@ LIMITS: tuple[Limit, ...] = (
     Limit("compare.scenario_duration", 100_000, "samples", "scenario_duration / T of one validation setpoint"),
     Limit("compare.spread.runs", 10_000, "runs", "seeds per spread plant (up to 2^8 + 16 plants)"),
     Limit("tune grid", 10_000, "candidates", "product of the [tune] list lengths; each is one closed-loop screen"),
+    Limit("campaign.runs", 1_000_000, "draws", "plant draws per cell; each draw is one closed-loop run of every "
+          "variant, network case and scenario"),
+    Limit("campaign closed-loop runs", 10_000_000, "runs", "draws x variants x network cases x scenarios: the "
+          "report holds every row in memory (about 200 bytes a row, 2 GB at the bound)"),
+    Limit("campaign.chunk_runs", 1000, "draws", "a chunk keeps one simulator table set per draw (100 KiB each) "
+          "and is the unit of resuming"),
+    Limit("campaign batch", 4_000_000, "run-samples", "chunk_runs x network cases x the samples of the scenarios "
+          "of one length, stepped as one array batch: about 64 bytes a run-sample, 256 MB at the bound"),
+    Limit("campaign variants", 200, "variants", "after the grids are expanded; each is designed once (about "
+          "0.1 s each)"),
+    Limit("campaign network cases", 20, "cases", "every case multiplies the runs of every variant"),
+    Limit("campaign --workers", 256, "workers", "local processes or LocalCluster workers on one machine"),
     Limit("verify --long", 2_000_000, "samples", "the long SIL run keeps every sample's record: 1.5 GB peak "
           "measured at 1,000,000 (3 GB at the bound), about 20 s per million samples"),
 )
@@ -116,6 +131,10 @@ def check_config_limits(cfg, where: str) -> None:
         n = len(getattr(m, key))
         if n > limit("model.A, model.B"):
             raise _over(where, f"model.{key}", n, "model.A, model.B", f"{n} coefficients")
+    for key in ("na", "nb"):
+        v = getattr(cfg.identification, key)
+        if v > limit("identification.na, nb"):
+            raise _over(where, f"identification.{key}", v, "identification.na, nb")
     for key, name in (("d_max", "gpc.d_max"), ("hc", "gpc.hc"), ("hp_after_delay", "gpc.hp_after_delay"),
                       ("buffered_design_delay", "gpc.buffered_design_delay")):
         if getattr(g, key) > limit(name):
