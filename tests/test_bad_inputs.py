@@ -194,6 +194,17 @@ def bad_flag(draw):
         Case("config is a device", {}, ("build", "--out", "out", "--config", "/dev/zero")),
         Case("config is a folder", {"sub/x": b""}, ("build", "--out", "out", "--config", "sub")),
         Case("config missing", {}, ("build", "--out", "out", "--config", "nope.toml")),
+        Case("config is a FIFO", {"f.toml": FIFO}, ("build", "--out", "out", "--config", "f.toml")),
+        _build(SHIPPED["dq250.toml"], "design onto a FIFO", {"pipe": FIFO}, ("design", "--out", "pipe")),
+        _build(SHIPPED["dq250.toml"], "build into the parent", command=("build", "--out", "..")),
+        _build(SHIPPED["dq250.toml"], "build into the current folder", command=("build", "--out", "sub/..")),
+        _build(SHIPPED["dq250.toml"], "simulate into the parent", command=("simulate", "--out", "..")),
+        _build(SHIPPED["dq250.toml"], "compare into a file", {"f": b"x"}, ("compare", "--out", "f")),
+        _build(SHIPPED["dq250.toml"], "usage: bad choice", command=("verify", "--arm", "bogus")),
+        _build(SHIPPED["dq250.toml"], "usage: not an int", command=("verify", "--long", "abc")),
+        _build(SHIPPED["dq250.toml"], "usage: empty target list", command=("verify", "--target", ",")),
+        _build(_set_value(SHIPPED["dq250.toml"], "plant", "P_S", "1e300"), "plant P_S absurd",
+               command=("simulate", "--out", "out")),
     ]))
 
 
@@ -206,14 +217,22 @@ def _limit_memory() -> None:
 
 
 def _snapshot(folder: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(folder)): (p.read_bytes() if p.is_file() else b"<dir>")
-            for p in sorted(folder.rglob("*"))}
+    # The parent too: a case may aim its output there.
+    return {str(p.relative_to(folder.parent)): (p.read_bytes() if p.is_file() else b"<other>")
+            for p in sorted(folder.parent.rglob("*"))}
+
+
+FIFO = b"<a named pipe>"  # a file of the case created as a FIFO (reading it would block)
 
 
 def run_case(case: Case, folder: Path) -> None:
     for name, blob in case.files.items():
         (folder / name).parent.mkdir(parents=True, exist_ok=True)
-        (folder / name).write_bytes(blob)
+        if blob == FIFO:
+            os.mkfifo(folder / name)
+        else:
+            (folder / name).write_bytes(blob)
+    (folder / "sub").mkdir(exist_ok=True)
     before = _snapshot(folder)
     r = subprocess.run([sys.executable, "-m", "codegen", *case.command], cwd=folder, capture_output=True,
                        text=True, timeout=TIMEOUT_S, preexec_fn=_limit_memory,
@@ -233,7 +252,9 @@ _seen: set[str] = set()
 @given(case=bad_inputs)
 def test_every_bad_input_is_one_error_line_exit_2_and_writes_nothing(case, tmp_path_factory):
     _seen.add(case.kind)
-    run_case(case, tmp_path_factory.mktemp("case"))
+    work = tmp_path_factory.mktemp("case") / "work"  # its parent holds nothing else
+    work.mkdir()
+    run_case(case, work)
 
 
 def test_the_corpus_holds_at_least_60_distinct_bad_inputs():
