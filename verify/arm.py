@@ -98,6 +98,13 @@ TOOL_PACKAGES = {
     "gcc": "gcc",
     "cc": "gcc",
     "clang": "clang",
+    # the Cortex-M PIL (verify.pil) and the static checks (verify.static) find their tools here too
+    "arm-none-eabi-nm": "binutils-arm-none-eabi",
+    "arm-none-eabi-objdump": "binutils-arm-none-eabi",
+    "qemu-system-arm": "qemu-system-arm",
+    "cppcheck": "cppcheck",
+    "clang-tidy-19": "clang-tidy-19",
+    "frama-c": "frama-c-base",
 }
 
 _REALS = {"float32": (np.float32, np.uint32), "float64": (np.float64, np.uint64)}
@@ -121,8 +128,9 @@ class RunnerError(RuntimeError):
 
 # --- tools ----------------------------------------------------------------------
 
-def find_tool(name: str) -> str:
-    """The absolute path of the tool ``name`` on ``PATH``.
+def find_tool(name: str, packages: dict[str, str] | None = None) -> str:
+    """The absolute path of the tool ``name`` on ``PATH`` (``packages``: tool -> Debian package, for the
+    message; default :data:`TOOL_PACKAGES`).
 
     Raises
     ------
@@ -136,7 +144,7 @@ def find_tool(name: str) -> str:
     """
     path = shutil.which(name)
     if path is None:
-        pkg = TOOL_PACKAGES.get(name)
+        pkg = (TOOL_PACKAGES if packages is None else packages).get(name)
         hint = f"; install it with `apt-get install {pkg}`" if pkg else ""
         raise ToolNotFoundError(f"{name} is not installed (not found on PATH){hint}")
     return path

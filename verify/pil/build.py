@@ -37,6 +37,7 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from ..arm import find_tool as _find_tool
 from ..arm import (RUNNER_SOURCE, _CI_EDGE, _SU_LINE, RunnerError, SectionSizes, StepFigures, ToolNotFoundError, _check_args,
                    _is_buffered, _parse_size_a, _tool_id)
 from ..cbuild import OPT_FLAGS, STRICT_FLAGS, build_output, run_tool
@@ -93,19 +94,14 @@ _REAL_SIZE = {"float32": 4, "float64": 8}
 
 
 def find_tool(name: str) -> str:
-    """The absolute path of ``name`` on PATH.
+    """The absolute path of ``name`` on PATH (:func:`verify.arm.find_tool` with this module's packages).
 
     Raises
     ------
     ToolNotFoundError
         When it is not installed; the message names the Debian package.
     """
-    path = shutil.which(name)
-    if path is None:
-        pkg = TOOL_PACKAGES.get(name)
-        hint = f"; install it with `apt-get install {pkg}`" if pkg else ""
-        raise ToolNotFoundError(f"{name} is not installed (not found on PATH){hint}")
-    return path
+    return _find_tool(name, TOOL_PACKAGES)
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Iterator, Sequence
 
 from verify.arm import ToolNotFoundError
+from verify.arm import find_tool as _find_tool
 
 __all__ = ["Finding", "ToolResult", "StaticToolError", "ToolNotFoundError", "find_tool", "tool_version",
            "snapshot", "run"]
@@ -101,18 +102,9 @@ class ToolResult:
                 "findings": [f.to_dict() for f in self.findings], "stale": list(self.stale)}
 
 
-# Debian packages, for the message when a tool is missing.
-_PACKAGES = {"cppcheck": "cppcheck", "clang-tidy-19": "clang-tidy-19", "gcc": "gcc"}
-
-
 def find_tool(name: str) -> str:
     """The path of ``name`` on PATH; :class:`ToolNotFoundError` (naming the package) when missing."""
-    path = shutil.which(name)
-    if path is None:
-        pkg = _PACKAGES.get(name)
-        hint = f"; install it with `apt-get install {pkg}`" if pkg else ""
-        raise ToolNotFoundError(f"{name} is not installed (not found on PATH){hint}")
-    return path
+    return _find_tool(name)
 
 
 def run(cmd: Sequence[str], cwd: Path, what: str, timeout: float) -> subprocess.CompletedProcess:
