@@ -1,1 +1,1 @@
-"""Closed-loop campaigns on the physical plant: validation scenarios, plant spread, requirements, actuator limits."""
+"""Closed-loop campaigns on the physical plant: validation scenarios, plant spread, requirements, actuator limits, and `codegen campaign` (spec, draws, plan, chunks, executors, results, report, replay)."""
