@@ -14,7 +14,7 @@
 
 /* --- arithmetic: the only place that operates on real values (the fixed-point seam) --- */
 
-/** Largest finite float: |v| <= this is the finiteness test (no libm, no ==). A macro, not
+/** Largest finite float: |v| <= this and v == v make the finiteness test (no libm). A macro, not
  *  a file-scope object: an object that one function uses belongs at block scope (MISRA C:2012
  *  8.9). Lower case: a real value, unlike the integer interface macros of the header. */
 #define clutch_gpc_real_max (0x1.fffffep+127f)
@@ -34,11 +34,20 @@ static inline clutch_gpc_real_t clutch_gpc_add(clutch_gpc_real_t a, clutch_gpc_r
     return a + b;
 }
 
-/* False for NaN and +-infinity. */
+/* False for NaN and +-infinity. The range test alone rejects NaN too; v == v (false only for NaN)
+ * is written out because a static analyser's ordered comparisons keep NaN in a value and only
+ * an equality drops it, so the proof of a finite state (verify/static/proof.py) needs it. */
+#if defined(__GNUC__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wfloat-equal" /* the self-comparison is the NaN test */
+#endif
 static inline bool clutch_gpc_is_finite(clutch_gpc_real_t v)
 {
-    return (v >= -clutch_gpc_real_max) && (v <= clutch_gpc_real_max);
+    return (v == v) && (v >= -clutch_gpc_real_max) && (v <= clutch_gpc_real_max);
 }
+#if defined(__GNUC__)
+#pragma GCC diagnostic pop
+#endif
 
 /* --- delay window: running sum of the last N tau, O(1) per sample, integers only --- */
 
@@ -193,14 +202,18 @@ void clutch_gpc_step(clutch_gpc_instance_t *inst, const clutch_gpc_in_t *in, clu
     acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[11], inst->duh[11]));
     acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[12], inst->duh[12]));
 
-    /* 6. Saturate (a NaN sum goes to u_min). */
+    /* 6. Saturate (a NaN sum goes to u_min): above u_max or +inf to u_max; below u_min, -inf or
+     * NaN to u_min. Past the first test, u >= u_min alone would decide; the finiteness test names
+     * the NaN branch so that the proof sees no NaN leave it (verify/static/proof.py). */
     u = clutch_gpc_add(inst->u_prev, acc);
     if (u > clutch_gpc_tables.u_max) {
         u = clutch_gpc_tables.u_max;
         status |= CLUTCH_GPC_STATUS_SATURATED;
-    } else if (!(u >= clutch_gpc_tables.u_min)) {
+    } else if (!(clutch_gpc_is_finite(u) && (u >= clutch_gpc_tables.u_min))) {
         u = clutch_gpc_tables.u_min;
         status |= CLUTCH_GPC_STATUS_SATURATED;
+    } else {
+        /* within the limits: applied as computed */
     }
 
     /* 7. Anti-windup: the history holds the increment actually applied. */

@@ -296,4 +296,7 @@ def test_cortex_m4_report_has_sizes_and_step_stack(gen, tmp_path, numeric_type):
     assert f"{prefix}_step" in rep.format()
     assert rep.instance_bytes is not None and rep.instance_bytes > 0
     if numeric_type == "float32":
-        assert rep.step_callees == ()  # single precision in the FPU: the figure is the whole stack
+        # Single precision in the FPU: no soft-float call. At -Os GCC may keep is_finite out of line
+        # (four call sites); it is a leaf without a frame, so the figure is still the whole stack.
+        assert {c.rsplit(":", 1)[-1] for c in rep.step_callees} <= {f"{prefix}_is_finite"}
+        assert all(rep.stack[c.rsplit(":", 1)[-1]] == (0, "static") for c in rep.step_callees)

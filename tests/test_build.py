@@ -164,7 +164,7 @@ def test_cli_errors_are_one_line_with_exit_status_2(tmp_path, capsys):
     bad.write_text(CONFIG.read_text().replace('prefix = "clutch_gpc"', 'prefix = "foo_tables"'))
     assert main(["build", "--config", str(bad), "--out", str(tmp_path / "gen")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err[-1].startswith("codegen: error: prefix 'foo_tables' ends with '_tables'")
+    assert err[-1].startswith(f"codegen: error: {bad}: codegen.prefix: prefix 'foo_tables' ends with '_tables'")
     assert not (tmp_path / "gen").exists()
     long = tmp_path / "long.toml"
     long.write_text(CONFIG.read_text().replace('prefix = "clutch_gpc"', 'prefix = "' + "p" * 22 + '"'))

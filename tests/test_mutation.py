@@ -250,7 +250,8 @@ def test_a_removed_upper_saturation_is_caught_at_the_first_clamp(cfg, c_copy):
 def test_a_removed_lower_saturation_is_caught_at_the_first_clamp(cfg, c_copy):
     path = c_copy / "clutch_gpc.c"
     text = path.read_text()
-    pat = re.compile(r" else if \(!\(u >= clutch_gpc_tables\.u_min\)\) \{\n.*?\n    \}", re.S)
+    pat = re.compile(r" else if \(!\(clutch_gpc_is_finite\(u\) && \(u >= clutch_gpc_tables\.u_min\)\)\) \{\n.*?\n    \}",
+                     re.S)
     text, n = pat.subn("", text)
     assert n == 1
     path.write_text(text)

@@ -106,7 +106,7 @@ def test_full_vectors_cover_every_statement_branch_and_condition(c_dir, work):
     assert rep.lines_total > 100
     # Not required by the brief, but what these seeded vectors give on the default config:
     assert rep.branch_pct == 100.0 and rep.uncovered_branches == ()
-    assert rep.mcdc_decisions == 4 and rep.mcdc_pct == 100.0
+    assert rep.mcdc_decisions == 5 and rep.mcdc_pct == 100.0
     assert rep.outputs_agree
     assert set(rep.tools) == {"gcc", "gcov", "gcovr", "clang", "llvm-profdata", "llvm-cov"}
     assert "| statements (lines) |" in rep.format()
@@ -125,15 +125,19 @@ def test_vector_that_never_saturates_leaves_the_saturation_uncovered(c_dir, work
     hi = _line_of(c_dir, f"u = {PREFIX}_tables.u_max;")
     lo = _line_of(c_dir, f"u = {PREFIX}_tables.u_min;")
     if_hi = _line_of(c_dir, f"if (u > {PREFIX}_tables.u_max)")
-    if_lo = _line_of(c_dir, f"else if (!(u >= {PREFIX}_tables.u_min))")
+    if_lo = _line_of(c_dir, f"else if (!({PREFIX}_is_finite(u) && (u >= {PREFIX}_tables.u_min)))")
     # The clamps and their status lines, and nothing else.
     assert {u.where for u in rep.uncovered_lines} == {f"{f}:{hi}", f"{f}:{hi + 1}", f"{f}:{lo}", f"{f}:{lo + 1}"}
-    assert {(u.where, u.branch) for u in rep.uncovered_branches} == {(f"{f}:{if_hi}", 0), (f"{f}:{if_lo}", 0)}
+    # The lower clamp's decision, !(is_finite(u) && u >= u_min): neither condition ever false.
+    assert {(u.where, u.branch) for u in rep.uncovered_branches} == {(f"{f}:{if_hi}", 0), (f"{f}:{if_lo}", 2),
+                                                                      (f"{f}:{if_lo}", 3)}
     assert rep.line_pct < 100.0 and rep.branch_pct < 100.0
-    assert rep.mcdc_pct == 100.0  # the saturation holds no decision of two or more conditions
+    d = next(d for d in rep.decisions if d.line == if_lo)
+    assert [c.text for c in d.conditions] == [f"{PREFIX}_is_finite(u)", f"(u >= {PREFIX}_tables.u_min)"]
+    assert {c.where for c in rep.uncovered_conditions} == {c.where for c in d.conditions}
     text = rep.format()
     assert f"- {f}:{hi} `u = {PREFIX}_tables.u_max;`" in text
-    assert f"- {f}:{if_lo} branch 0" in text
+    assert f"- {f}:{if_lo} branch 2" in text
 
 
 def _mcdc(rep, line: int, index: int):
@@ -143,7 +147,7 @@ def _mcdc(rep, line: int, index: int):
 
 def test_mcdc_of_the_nonfinite_decision_with_and_without_nan_in_r(c_dir, work):
     step = _line_of(c_dir, f"if (!({PREFIX}_is_finite(y) && {PREFIX}_is_finite(r)))")
-    fin = _line_of(c_dir, "return (v >= -")
+    fin = _line_of(c_dir, "return (v == v) && (v >= -")
 
     # Non-finite y only (NaN and ±inf), r always finite: `is_finite(r)` is never the one that decides.
     no_r = structural_coverage(c_dir, PREFIX, "float32", [_vector("y_only", 3, r_bad=(), huge=False), *_resets()],
@@ -156,8 +160,11 @@ def test_mcdc_of_the_nonfinite_decision_with_and_without_nan_in_r(c_dir, work):
     assert c1.shown and c1.pair is not None
     assert not c2.shown and c2.pair is None
     assert set(d.vectors) == {"F - = F", "T T = T"}
-    assert [c.where for c in no_r.uncovered_conditions] == [c2.where] == [f"{PREFIX}.c:{step}:{c2.column}"]
-    assert no_r.mcdc_shown == no_r.mcdc_conditions - 1
+    # ... and, without a NaN or -inf sum, nor is `is_finite(u)` of the saturation.
+    sat = next(d for d in no_r.decisions if d.text.startswith(f"{PREFIX}_is_finite(u)"))
+    assert [c.where for c in no_r.uncovered_conditions] == [c2.where, sat.conditions[0].where]
+    assert c2.where == f"{PREFIX}.c:{step}:{c2.column}"
+    assert no_r.mcdc_shown == no_r.mcdc_conditions - 2
     # The caller classifies it: feasible (a NaN in r with a finite y shows it), so not exercised.
     marked = no_r.with_reasons({c2.where: NOT_EXERCISED})
     assert marked.condition(c2.where).reason == NOT_EXERCISED
@@ -173,15 +180,17 @@ def test_mcdc_of_the_nonfinite_decision_with_and_without_nan_in_r(c_dir, work):
     assert "T F = F" in d.vectors
     assert d.vectors[c2.pair[0] - 1] == "T F = F" and d.vectors[c2.pair[1] - 1] == "T T = T"
 
-    # Inside is_finite: NaN fails the first comparison, so `v <= real_max` is shown only by +inf.
+    # Inside is_finite: NaN fails the first test, v == v, so the range tests are shown only by -inf and +inf.
     nan_only = structural_coverage(c_dir, PREFIX, "float32",
                                    [_vector("nan_only", 3, y_bad=("nan",), r_bad=("nan",), huge=False)],
                                    work_dir=work)
     d, c1 = _mcdc(nan_only, fin, 1)
     _, c2 = _mcdc(nan_only, fin, 2)
+    _, c3 = _mcdc(nan_only, fin, 3)
     print("NaN only, is_finite:", d.text, d.vectors, [(c.text, c.shown) for c in d.conditions])
-    assert c1.shown and not c2.shown and c2.text == f"(v <= {PREFIX}_real_max)"
-    assert with_r.condition(c2.where).shown  # +inf is among those vectors
+    assert c1.shown and c1.text == "(v == v)" and not c2.shown and not c3.shown
+    assert c3.text == f"(v <= {PREFIX}_real_max)"
+    assert with_r.condition(c2.where).shown and with_r.condition(c3.where).shown  # -inf and +inf are among those
 
 
 def test_suite_sequences_convert_and_missing_tools_raise(c_dir, work):
@@ -211,5 +220,5 @@ def test_same_sources_in_another_folder_are_measured_there(c_dir, work, tmp_path
     v = [_vector("status_0", 0, 1000)]
     a = structural_coverage(c_dir, PREFIX, "float32", v, work_dir=work)
     b = structural_coverage(other, PREFIX, "float32", v, work_dir=work)
-    assert a.lines_total == b.lines_total > 100 and a.mcdc_conditions == b.mcdc_conditions == 8
+    assert a.lines_total == b.lines_total > 100 and a.mcdc_conditions == b.mcdc_conditions == 11
     assert (a.lines_covered, a.branches_covered, a.mcdc_shown) == (b.lines_covered, b.branches_covered, b.mcdc_shown)
