@@ -134,7 +134,7 @@ def test_codegen_verify_exits_1_and_writes_the_report(tmp_path, cfg, kind, monke
     d = _write(_inject(render_files(cfg, analyse=False), "clutch_gpc", kind, TAU), tmp_path / "c")
     out = tmp_path / "report"
     status = main(["verify", "--c-dir", str(d), "--out", str(out), "--config", str(PAPER), "--arm", "off",
-                   "--long", "0"])
+                   "--long", "0", "--static", "off"])
     text = capsys.readouterr().out
     assert status == 1, text
     k = _first_hit(_clean_run(cfg, scale=1.0))

@@ -55,6 +55,12 @@ def test_default_command_verifies_generated_c_with_the_long_run(tmp_path, capsys
         assert col in head
     data = json.loads((out / "verify_report.json").read_text())
     assert data["ok"] and data["exit_status"] == 0 and data["plant"] == "arx"
+    # The assurance section: every static tool ran clean (deviations documented), every property proved.
+    a = data["assurance"]
+    assert a["ok"] and not a["failures"] and {t["tool"] for t in a["tools"]} == {"cppcheck-misra", "clang-tidy", "gcc-fanalyzer"}
+    assert all(t["counts"]["undocumented"] == 0 and t["passed"] for t in a["tools"])
+    assert [p["proved"] for p in a["proofs"]] == [True] and a["proofs"][0]["counts"]["alarms"] == 0
+    assert "## Assurance" in (out / "verify_report.md").read_text()
     (v,) = data["variants"]
     assert (v["prefix"], v["method"], v["numeric_type"]) == ("clutch_gpc", "gain_scheduled", "float32")
     scs = {s["scenario"]: s for s in v["scenarios"]}
@@ -148,7 +154,8 @@ def test_c_of_another_design_shape_is_an_interface_failure(tmp_path, capsys):
     cfg = load_config(PAPER)
     problems = interface_problems(detect_variants(d, cfg)[0], cfg)
     assert any("N_Y is 4" in p for p in problems) and any("N_DU is 14" in p for p in problems)
-    status = main(["verify", "--c-dir", str(d), "--out", str(tmp_path / "r"), "--arm", "off", "--long", "0"])
+    status = main(["verify", "--c-dir", str(d), "--out", str(tmp_path / "r"), "--arm", "off", "--long", "0",
+                   "--static", "off"])
     assert status == 1
     assert "interface" in capsys.readouterr().out
     assert json.loads((tmp_path / "r" / "verify_report.json").read_text())["ok"] is False
