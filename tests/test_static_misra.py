@@ -16,7 +16,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
-from tools import need_tool
+from tools import need_tool, other_branches_config
 
 from codegen.build import RECORD_NAME, render_output
 from codegen.config import load_config
@@ -27,25 +27,13 @@ ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "dq250.toml"
 
 
-def _other_branches(tmp: Path) -> Path:
-    """The shipped config with d_min = 2 (the estimate's low clamp) and tau as the age of the held frame."""
-    text = CONFIG.read_text()
-    for old, new in (("d_min = 0\n", "d_min = 2\n"), ('schedule_tau = "message"', 'schedule_tau = "age"'),
-                     ("sc_delay = [0, 6]", "sc_delay = [1, 6]"), ("ca_delay = [0, 6]", "ca_delay = [1, 6]")):
-        assert text.count(old) == 1, old
-        text = text.replace(old, new)
-    path = tmp / "other_branches.toml"
-    path.write_text(text)
-    return path
-
-
 def render_variant_folders(tmp: Path) -> dict[str, Path]:
     """Folder name -> a folder of `codegen build --all` output, one per real type and step form, and one
     with the other template branches."""
     cfg = load_config(CONFIG)
     jobs = {f"{nt}_{'unrolled' if unroll else 'loops'}": (cfg, nt, unroll)
             for nt in ("float32", "float64") for unroll in (True, False)}
-    jobs["float32_other_branches"] = (load_config(_other_branches(tmp)), "float32", None)
+    jobs["float32_other_branches"] = (load_config(other_branches_config(tmp)), "float32", None)
     out = {}
     for name, (c, nt, unroll) in jobs.items():
         d = tmp / name

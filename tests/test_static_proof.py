@@ -12,7 +12,7 @@ from codegen.config import load_config
 from verify.static import proof
 from verify.static.proof import HARNESS_NAME, ProofError, harness_text, prove, read_variant
 
-from tools import need_tool
+from tools import need_tool, other_branches_config
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "dq250.toml"
@@ -100,23 +100,11 @@ def test_the_identified_configs_buffered_controller_is_proved(tmp_path):
     assert r.proved, "\n".join([r.summary(), *r.not_proved()])
 
 
-def _other_branches(tmp: Path) -> Path:
-    """The paper's config with d_min = 2 (the estimate's low clamp) and tau as the age of the held frame."""
-    text = CONFIG.read_text()
-    for old, new in (("d_min = 0\n", "d_min = 2\n"), ('schedule_tau = "message"', 'schedule_tau = "age"'),
-                     ("sc_delay = [0, 6]", "sc_delay = [1, 6]"), ("ca_delay = [0, 6]", "ca_delay = [1, 6]")):
-        assert text.count(old) == 1, old
-        text = text.replace(old, new)
-    path = tmp / "other_branches.toml"
-    path.write_text(text)
-    return path
-
-
 def test_the_other_template_branches_are_proved(tmp_path):
     """tau as the age of the held frame and the estimate's low clamp; Qed needs z3 for that window loop."""
     _need_frama_c(window=True)
     need_tool("z3")
-    cfg = load_config(_other_branches(tmp_path))
+    cfg = load_config(other_branches_config(tmp_path))
     c_dir = _write(render_files(cfg, "gain_scheduled", "clutch_gpc_gs", analyse=False), tmp_path / "c")
     r = prove(c_dir, "clutch_gpc_gs")
     assert r.proved, "\n".join([r.summary(), *r.not_proved()])

@@ -5,7 +5,7 @@ import shutil
 
 import pytest
 
-__all__ = ["have_tool", "need_tool", "paper_identified", "design_doc"]
+__all__ = ["have_tool", "need_tool", "paper_identified", "design_doc", "other_branches_config"]
 
 
 def have_tool(name: str) -> bool:
@@ -53,3 +53,20 @@ def design_doc(**tables):
     for name, body in tables.items():
         doc[name] = {**doc.get(name, {}), **body}
     return doc
+
+
+def other_branches_config(tmp) -> "Path":
+    """The shipped config with d_min = 2 (the estimate's low clamp) and tau as the age of the held frame:
+    the template branches the default config does not emit."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    text = (root / "configs" / "dq250.toml").read_text()
+    for old, new in (("d_min = 0\n", "d_min = 2\n"), ('schedule_tau = "message"', 'schedule_tau = "age"'),
+                     ("sc_delay = [0, 6]", "sc_delay = [1, 6]"), ("ca_delay = [0, 6]", "ca_delay = [1, 6]")):
+        if text.count(old) != 1:
+            raise AssertionError(f"the shipped config no longer holds {old!r}")
+        text = text.replace(old, new)
+    path = Path(tmp) / "other_branches.toml"
+    path.write_text(text)
+    return path
