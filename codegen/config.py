@@ -12,14 +12,13 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from .errors import CodegenError
-from .inputs import InputError, read_text_strict
-from .limits import LimitError, check_config_limits, check_nesting, limit
+from .inputs import InputError, read_toml
+from .limits import LimitError, check_config_limits, limit
 from .required import missing_required
 
 __all__ = [
@@ -802,20 +801,8 @@ def load_config(path: str | Path) -> Config:
     """
     path = Path(path)
     try:
-        text = read_text_strict(path, limit("config file"))
+        data = read_toml(path, limit("config file"))
     except InputError as exc:
-        raise ConfigError(str(exc)) from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
-    except ValueError as exc:  # e.g. an integer of more than 4300 digits
-        raise ConfigError(f"{path}: not valid TOML: {' '.join(str(exc).split())[:200]}") from None
-    except RecursionError:
-        raise ConfigError(f"{path}: document: nested deeper than {limit('TOML nesting')} levels") from None
-    try:
-        check_nesting(data, str(path))
-    except LimitError as exc:
         raise ConfigError(str(exc)) from None
     return parse_config(data, source=str(path))
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from .errors import CodegenError
 
-__all__ = ["InputError", "read_capped", "read_text_strict"]
+__all__ = ["InputError", "read_capped", "read_text_strict", "read_toml"]
 
 
 class InputError(CodegenError):
@@ -67,3 +67,31 @@ def read_text_strict(path: str | Path, cap: int) -> str:
 
 def _size(n: int) -> str:
     return f"{n // (1 << 20)} MiB" if n >= 1 << 20 else f"{n // 1024} KiB"
+
+
+def read_toml(path: str | Path, cap: int) -> dict:
+    """The TOML document of ``path`` (read as :func:`read_text_strict`), its nesting within the stated limit.
+
+    Raises
+    ------
+    InputError
+        One line: unreadable, too large, not UTF-8, not TOML, or nested too deeply.
+    """
+    import tomllib
+
+    from .limits import LimitError, check_nesting, limit
+
+    text = read_text_strict(path, cap)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise InputError(f"{path}: document: nested deeper than {limit('TOML nesting')} levels") from None
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        raise InputError(f"{path}: not valid TOML: {' '.join(str(exc).split())[:200]}") from None
+    try:
+        check_nesting(data, str(path))
+    except LimitError as exc:
+        raise InputError(str(exc)) from None
+    return data

@@ -47,15 +47,14 @@ import dataclasses
 import itertools
 import math
 import re
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from ..config import Config, ConfigError, PlantParams, identified_path, load_config, parse_config
 from ..errors import CodegenError
-from ..inputs import InputError, read_text_strict
-from ..limits import LIMITS, LimitError, check_nesting, limit
+from ..inputs import InputError, read_toml
+from ..limits import LIMITS, limit
 from ..network import NetworkError, NetworkSpec, parse_network_table
 from .spread import NO_EFFECT
 from .validation import ValidationScenario, check_validation, validation_scenarios
@@ -233,18 +232,8 @@ def load_spec(path: str | Path, default_config: str | Path | None = None) -> Cam
     """
     path = Path(path)
     try:
-        text = read_text_strict(path, limit("config file"))
+        data = read_toml(path, limit("config file"))
     except InputError as exc:
-        raise SpecError(str(exc)) from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SpecError(f"{path}: not valid TOML: {exc}") from None
-    except RecursionError:
-        raise SpecError(f"{path}: document: nested deeper than {limit('TOML nesting')} levels") from None
-    try:
-        check_nesting(data, str(path))
-    except LimitError as exc:
         raise SpecError(str(exc)) from None
     return parse_spec(data, str(path), default_config=default_config)
 
@@ -280,9 +269,8 @@ def parse_spec(data: dict, source: str, default_config: str | Path | None = None
         design_path = identified_path(base_path, base)
     if not design_path.exists():
         raise _fail(where, "campaign.design", f"{design_path} not found (run codegen identify, or name one)")
-    design_text = read_text_strict(design_path, limit("config file"))
-    design = load_config(design_path)
-    design_data = tomllib.loads(design_text)
+    design = load_config(design_path)  # validated first: the raw document below is then known good
+    design_data = read_toml(design_path, limit("config file"))
 
     runs = _int(where, "campaign.runs", camp.get("runs", 100), 1)
     _bounded(where, "campaign.runs", runs, "campaign.runs")
