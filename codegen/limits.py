@@ -40,7 +40,7 @@ LIMITS: tuple[Limit, ...] = (
     Limit("delay trace, input CSV", 64 * _MIB, "bytes", "2.5 million rows of 'sc, ca' or 't, value'"),
     Limit("DBC file", 16 * _MIB, "bytes", "a vehicle's full message set is well under 1 MiB"),
     Limit("CAN messages", 100, "messages", "of a DBC or [can] table: the response-time analysis grows faster "
-          "than linearly (200 messages took 8 s here, 800 took 69 s)"),
+          "than linearly in the message count"),
     Limit("TOML nesting", 8, "levels", "a config nests at most 3 (a list in a table in a table); deeper input "
           "would exhaust the parser's stack"),
     Limit("gain table", 64 * 1024, "bytes", "rows x (2 + na + nb + d_max) x sizeof(real) must fit one 64 KiB "
@@ -49,8 +49,8 @@ LIMITS: tuple[Limit, ...] = (
     Limit("gpc.d_max", 1000, "samples", "1 s of network delay at T = 1 ms; the buffered receiver's ring has "
           "the same bound"),
     Limit("gpc.hc", 200, "samples", "control horizon; the prediction matrices are hp x hc per delay"),
-    Limit("gpc.hp_after_delay", 2000, "samples", "prediction horizon beyond the delay: the 126-row design at the "
-          "bounds (hc 200, d_max 125) took 16 s and 0.8 GB here"),
+    Limit("gpc.hp_after_delay", 2000, "samples", "prediction horizon beyond the delay: the design's matrices are hp x hc "
+          "per delay row, so hc, hp and d_max together bound its time and memory"),
     Limit("gpc.buffered_design_delay", 1000, "samples", "as gpc.d_max"),
     Limit("model.A, model.B", 21, "coefficients", "orders up to 20; identification fits 2-4"),
     Limit("identification.na, nb", 20, "", "the ARX orders the identification fits (as model.A, model.B)"),
