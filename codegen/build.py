@@ -84,6 +84,10 @@ def variant_context(cfg: Config, method: str | None = None, prefix: str | None =
 
 
 def _render_context(cfg: Config, md, method: str, prefix: str, numeric_type: str, unroll) -> dict:
+    if numeric_type == "fixed":
+        from .fixed_render import fixed_render_context
+
+        return fixed_render_context(cfg, md, method=method, prefix=prefix, unroll=unroll)
     g = cfg.gpc
     return render_context(
         md.table, method=method, scheduled=md.scheduled, prefix=prefix, numeric_type=numeric_type,

@@ -380,6 +380,20 @@ class CodegenSpec:
 
 
 @dataclass(frozen=True)
+class FixedSpec:
+    """``[codegen.fixed]``: the fixed-point target (``numeric_type = "fixed"``; formats in codegen.fixed)."""
+
+    word_length: int = 32
+    accumulator: int = 64
+    rounding: str = "nearest-even"
+    overflow: str = "saturate"
+    # The sensor's and the setpoint's stated ranges [low, high] (inputs outside are rejected); empty:
+    # y0 -+ twice what the actuator range moves y at the model's DC gain (codegen.fixed.signal_ranges).
+    y_range: tuple = ()
+    r_range: tuple = ()
+
+
+@dataclass(frozen=True)
 class SimulateSpec:
     """Open-loop experiment for ``codegen simulate``."""
 
@@ -407,6 +421,7 @@ class Config:
     gpc: GpcSpec = field(default_factory=GpcSpec)
     actuator: ActuatorSpec = field(default_factory=ActuatorSpec)
     codegen: CodegenSpec = field(default_factory=CodegenSpec)
+    fixed: FixedSpec = field(default_factory=FixedSpec)
     simulate: SimulateSpec = field(default_factory=SimulateSpec)
     pi: PiSpec = field(default_factory=PiSpec)
     compare: CompareSpec = field(default_factory=CompareSpec)
@@ -513,7 +528,8 @@ def parse_config(data: dict, source: str = "<config>") -> Config:
         identification=_build(IdentSpec, data.get("identification", {}), where, "identification"),
         gpc=_gpc_with_defaults(data.get("gpc", {}), data.get("model", {}), where),
         actuator=_build(ActuatorSpec, data.get("actuator", {}), where, "actuator"),
-        codegen=_build(CodegenSpec, data.get("codegen", {}), where, "codegen"),
+        codegen=_build(CodegenSpec, _without(data.get("codegen", {}), "fixed"), where, "codegen"),
+        fixed=_build(FixedSpec, _table(data.get("codegen", {}), "fixed"), where, "codegen.fixed"),
         simulate=_build(SimulateSpec, data.get("simulate", {}), where, "simulate"),
         pi=_build(PiSpec, data.get("pi", {}), where, "pi"),
         compare=_build(CompareSpec, _without(data.get("compare", {}), "spread"), where, "compare"),
@@ -731,8 +747,24 @@ def _check_ranges(cfg: Config, where: str) -> None:
     c = cfg.codegen
     need(c.method in METHODS, "codegen.method",
          f"must be one of {', '.join(repr(m) for m in METHODS)} (got {c.method!r})")
-    need(c.numeric_type in ("float32", "float64"), "codegen.numeric_type",
-         f"must be \"float32\" or \"float64\" (got {c.numeric_type!r})")
+    need(c.numeric_type in ("float32", "float64", "fixed"), "codegen.numeric_type",
+         f"must be \"float32\", \"float64\" or \"fixed\" (got {c.numeric_type!r})")
+    fx = cfg.fixed
+    need(fx.word_length in (16, 32), "codegen.fixed.word_length", f"must be 16 or 32 (got {fx.word_length})")
+    need(fx.accumulator in (32, 64), "codegen.fixed.accumulator", f"must be 32 or 64 (got {fx.accumulator})")
+    need(fx.rounding in ("nearest-even", "floor"), "codegen.fixed.rounding",
+         f"must be \"nearest-even\" or \"floor\" (got {fx.rounding!r})")
+    need(fx.overflow == "saturate", "codegen.fixed.overflow", f"must be \"saturate\" (got {fx.overflow!r})")
+    for key in ("y_range", "r_range"):
+        lo_hi = getattr(fx, key)
+        if not lo_hi:
+            continue
+        need(len(lo_hi) == 2 and lo_hi[0] < lo_hi[1], f"codegen.fixed.{key}",
+             f"must be [low, high] with low < high (got {list(lo_hi)!r})")
+        need(max(abs(lo_hi[0]), abs(lo_hi[1])) <= 1e12, f"codegen.fixed.{key}",
+             f"must stay within +-1e12 (got {list(lo_hi)!r})")
+    need(not fx.y_range or fx.y_range[0] <= m.y0 <= fx.y_range[1], "model.y0",
+         f"{m.y0!r} is outside codegen.fixed.y_range {list(fx.y_range)!r}")
     why = check_c_identifier(c.prefix)
     need(why is None, "codegen.prefix", f"{c.prefix[:40]!r} {why}")
     from .render import RenderError, check_prefix  # the generator's own rules, so build cannot refuse it later
@@ -831,7 +863,7 @@ def config_to_toml(cfg: Config, header: str = "") -> str:
     sections = [
         ("plant", cfg.plant), ("model", cfg.model), ("identification", cfg.identification),
         ("gpc", cfg.gpc), ("actuator", cfg.actuator), ("codegen", cfg.codegen),
-        ("simulate", cfg.simulate), ("pi", cfg.pi), ("compare", cfg.compare),
+        ("codegen.fixed", cfg.fixed), ("simulate", cfg.simulate), ("pi", cfg.pi), ("compare", cfg.compare),
         ("compare.spread", cfg.spread), ("requirements", cfg.requirements), ("tune", cfg.tune),
     ]
     lines += ["[sampling]", f"T = {_toml_value(cfg.T)}", ""]

@@ -70,12 +70,16 @@ _FUNCTIONS = ("_init", "_reset", "_step")
 _OBJECTS = ("_tables",)
 # (``_real_max`` is a file-local macro of the .c, named in lower case like the typed constant it is.)
 _STATIC = ("_real_max", "_mul", "_sub", "_add", "_div", "_is_finite", "_window_push", "_window_estimate",
-           "_buffer_read", "_buffer_slot", "_start")
-_TYPES = ("_real_t", "_in_t", "_out_t", "_instance_t", "_row_t", "_tables_t")
+           "_buffer_read", "_buffer_slot", "_start", "_rescale", "_div_round", "_in_range")
+_TYPES = ("_real_t", "_in_t", "_out_t", "_instance_t", "_row_t", "_tables_t", "_acc_t", "_uacc_t")
 _MACROS = ("_H", "_TABLES_H", "_N_DELAYS", "_N_Y", "_N_DU", "_WINDOW", "_D_MIN", "_D_MAX",
            "_D_ROW0", "_SCHEDULED", "_TAU_EVERY_SAMPLE", "_STATUS_SATURATED",
            "_STATUS_MEASUREMENT_MISSING", "_STATUS_DELAY_CLAMPED", "_STATUS_NONFINITE_INPUT",
-           "_STATUS_BUFFER_GAP", "_STATUS_RESET_FALLBACK", "_BUFFER_DELAY", "_N_BUF")
+           "_STATUS_BUFFER_GAP", "_STATUS_RESET_FALLBACK", "_BUFFER_DELAY", "_N_BUF",
+           # fixed point (codegen.fixed_render)
+           "_STATUS_INPUT_RANGE", "_FRAC_Y", "_FRAC_U", "_FRAC_S", "_FRAC_R", "_FRAC_ACC", "_ACC_SHIFT",
+           "_Y_COUNT_MIN", "_Y_COUNT_MAX", "_SP_COUNT_MIN", "_SP_COUNT_MAX",
+           "_Y_TO_COUNTS", "_U_FROM_COUNTS")
 _FILE_SUFFIXES = tuple(pattern[3:] for _, pattern in _FILES)  # ".h", ".c", "_tables.h", ...
 
 # Steps with n_y + n_du up to this are emitted unrolled.
@@ -386,6 +390,7 @@ def render_context(table: RstTable, *, method: str, scheduled: bool, prefix: str
         "table_bytes": table_bytes,
         "buffered": buffer_delay is not None,
         "buffer_delay": -1 if buffer_delay is None else int(buffer_delay),
+        "fixed": False,
     }
 
 
@@ -432,8 +437,20 @@ def _environment(numeric_type: str, template_dir: str) -> jinja2.Environment:
         lstrip_blocks=True,
         autoescape=False,
     )
-    env.filters["c_real"] = functools.partial(c_real, numeric_type=numeric_type)
+    if numeric_type == "fixed":
+        env.filters["c_real"] = c_int  # the fixed-point table holds counts
+    else:
+        env.filters["c_real"] = functools.partial(c_real, numeric_type=numeric_type)
     return env
+
+
+def c_int(value) -> str:
+    """An integer count, or a sequence joined by ``", "``, as C decimal literals (the fixed-point tables)."""
+    if isinstance(value, (list, tuple)):
+        return ", ".join(c_int(v) for v in value)
+    if isinstance(value, float) and value != int(value):
+        raise RenderError(f"a fixed-point table value must be an integer count (got {value!r})")
+    return str(int(value))
 
 
 def render_variant(ctx: dict, template_dir: Path | str = TEMPLATE_DIR) -> dict[str, str]:
@@ -447,6 +464,8 @@ def render_variant(ctx: dict, template_dir: Path | str = TEMPLATE_DIR) -> dict[s
     env = _environment(ctx["numeric_type"], str(template_dir))
     out = {}
     for (template, _), name in zip(_FILES, file_names(ctx["prefix"])):
+        if ctx["fixed"] and template == "gpc.c.j2":
+            template = "gpc_fixed.c.j2"
         try:
             text = env.get_template(template).render(ctx)
         except jinja2.TemplateError as exc:

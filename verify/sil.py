@@ -29,6 +29,7 @@ from codegen.config import Config
 from codegen.controllers import STATUS_SATURATED, TAU_MAX
 
 from .scenarios import Scenario
+from .numeric import codec_of
 from .twin import REAL, CBinding, Mismatch, compare_after_step
 
 __all__ = ["ArxPlantFast", "PhysicalPlantFast", "make_plant", "SilRun", "LoopRun", "prepare_links",
@@ -191,17 +192,18 @@ def run_sil(b: CBinding, twin, plant, sc: Scenario, *, u0: float, y0: float, pro
     split into plant, twin, C call, comparison and the rest (network,
     recording), at the cost of a few timer calls per sample.
     """
-    real = REAL[b.numeric_type]
-    f32 = real is np.float32
+    codec = codec_of(twin)
+    sig = codec.signal
+    volts = codec.volts
     L = links or prepare_links(sc)
     n = sc.n
     held, fresh, tau, ca_held = L.held, L.fresh, L.tau, L.ca_held
-    rr = _round_list(L.r, real)
+    rr = codec.signals(L.r)
     yf = sc.y_frames
-    y0r = real(y0) if f32 else float(y0)
+    y0r = codec.y_arg(y0)
     plant.reset()
     b.init()
-    twin.reset(u0, y0)
+    twin.reset(codec.u_arg(u0), y0r)
     x, inst, out, step = b.x, b.inst, b.out, b.step_fn
     inst_buf, out_buf = b.inst_buf, b.out_buf
     st_pack, st_fn = b.state.fmt.pack, b.state_fn
@@ -239,10 +241,7 @@ def run_sil(b: CBinding, twin, plant, sc: Scenario, *, u0: float, y0: float, pro
             ybuf[k] = yk
             sent[k] = yf[k] if k in yf else yk
             h = held[k]
-            if h >= 0:
-                yv = real(sent[h]) if f32 else sent[h]
-            else:
-                yv = y0r
+            yv = sig(sent[h]) if h >= 0 else y0r
             yin[k] = yv
             rv = rr[k]
             tk = tau[k]
@@ -277,7 +276,7 @@ def run_sil(b: CBinding, twin, plant, sc: Scenario, *, u0: float, y0: float, pro
             if profile:
                 t5 = clock()
                 t_cmp += t5 - t4
-            ubuf[k] = uc
+            ubuf[k] = volts(uc)
             hc = ca_held[k]
             ua = ubuf[hc] if hc >= 0 else u0
             uap[k] = ua
@@ -297,8 +296,8 @@ def run_sil(b: CBinding, twin, plant, sc: Scenario, *, u0: float, y0: float, pro
     odt, sdt = b.outputs.numpy_dtype(), b.state.numpy_dtype()
     return SilRun(
         scenario=sc.name, numeric_type=b.numeric_type, n=nd, n_planned=n, mismatch=mismatch,
-        y_in=np.asarray(yin[:nd], dtype=real), tau=np.asarray(tau[:nd], dtype=np.int64),
-        new=np.asarray(fresh[:nd], dtype=bool), r_in=np.asarray(rr[:nd], dtype=real),
+        y_in=np.asarray(yin[:nd], dtype=codec.dtype), tau=np.asarray(tau[:nd], dtype=np.int64),
+        new=np.asarray(fresh[:nd], dtype=bool), r_in=np.asarray(rr[:nd], dtype=codec.dtype),
         outputs=np.frombuffer(b"".join(outs), dtype=odt).copy(),
         states=np.frombuffer(b"".join(states), dtype=sdt).copy(),
         init_state=np.frombuffer(init_bytes, dtype=sdt).copy(),
