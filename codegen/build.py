@@ -12,7 +12,7 @@ from .errors import in_config
 from .files import write_files_atomic
 from .render import VARIANT_SUFFIXES, RenderError, render_context, render_deviation_record, render_variant
 
-__all__ = ["GENERATED_MARK", "RECORD_NAME", "variants", "variant_context", "render_files", "render_all",
+__all__ = ["GENERATED_MARK", "RECORD_NAME", "FIXED_SUFFIX", "variants", "typed_variants", "variant_context", "render_files", "render_all",
            "render_output", "build", "check"]
 
 # Every generated file starts with a comment holding this text.
@@ -97,11 +97,29 @@ def _render_context(cfg: Config, md, method: str, prefix: str, numeric_type: str
     )
 
 
+FIXED_SUFFIX = "fx"  # `--all`: the config's method in fixed point, beside the float variants
+
+
+def typed_variants(cfg: Config, all_variants: bool = False,
+                   numeric_type: str | None = None) -> list[tuple[str, str, str]]:
+    """(method, prefix, numeric type) of every variant to build.
+
+    As :func:`variants`, in the config's (or the given) numeric type; with
+    ``all_variants`` and a float type, also the config's method in fixed
+    point as ``<prefix>_fx``.
+    """
+    nt = cfg.codegen.numeric_type if numeric_type is None else numeric_type
+    out = [(m, p, nt) for m, p in variants(cfg, all_variants)]
+    if all_variants and nt != "fixed":
+        out.append((cfg.codegen.method, f"{cfg.codegen.prefix}_{FIXED_SUFFIX}", "fixed"))
+    return out
+
+
 def _render_variants(cfg: Config, all_variants: bool, analyse: bool, numeric_type: str | None,
                      unroll: bool | None) -> list[tuple[dict, dict[str, str]]]:
     out = []
-    for method, prefix in variants(cfg, all_variants):
-        ctx = variant_context(cfg, method, prefix, numeric_type=numeric_type, analyse=analyse, unroll=unroll)
+    for method, prefix, nt in typed_variants(cfg, all_variants, numeric_type):
+        ctx = variant_context(cfg, method, prefix, numeric_type=nt, analyse=analyse, unroll=unroll)
         out.append((ctx, render_variant(ctx)))
     return out
 

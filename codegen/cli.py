@@ -316,6 +316,10 @@ def cmd_can_c(args) -> int:
 
 def cmd_build(args) -> int:
     cfg = _load(args)  # before the heavy imports: a bad config fails fast
+    if args.numeric_type is not None:
+        import dataclasses
+
+        cfg = dataclasses.replace(cfg, codegen=dataclasses.replace(cfg.codegen, numeric_type=args.numeric_type))
     from .build import build, check
     from .files import check_output
 
@@ -506,7 +510,10 @@ def _parser() -> argparse.ArgumentParser:
     p = add("build", cmd_build, "generate the controller C (header, step, gain tables) from the design")
     p.add_argument("--out", type=Path, default=Path("generated_c"), help="output folder (default: generated_c)")
     p.add_argument("--all", action="store_true",
-                   help="emit every delay method side by side as <prefix>_gs, <prefix>_avg, <prefix>_id")
+                   help="emit every delay method side by side as <prefix>_gs, _avg, _id, _buf, and the "
+                        "config's method in fixed point as <prefix>_fx")
+    p.add_argument("--numeric-type", choices=("float32", "float64", "fixed"), default=None,
+                   help="override codegen.numeric_type (e.g. --numeric-type fixed --out generated_c/fixed)")
     p.add_argument("--check", action="store_true",
                    help="write nothing; exit 1 with a unified diff when the output folder differs")
 
