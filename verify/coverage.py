@@ -72,11 +72,14 @@ def record_open_loop(b, twin: GpcController, inputs, u0: float, y0: float, name:
     The twin's outputs and state are recorded after every step, in the C
     struct's layout, as long as the two agree bit for bit.
     """
-    from .twin import REAL, compare_after_step
+    from .numeric import codec_of
+    from .twin import compare_after_step
 
-    real = REAL[b.numeric_type]
-    b.reset(u0, y0)
-    twin.reset(u0, y0)
+    codec = codec_of(twin)
+    sig = codec.signal
+    as_c = (lambda v: v) if codec.fixed else float
+    b.reset(codec.u_arg(u0), codec.y_arg(y0))
+    twin.reset(codec.u_arg(u0), codec.y_arg(y0))
     sdt, odt = b.state.numpy_dtype(), b.outputs.numpy_dtype()
     init = np.frombuffer(b.twin_state_bytes(twin), dtype=sdt).copy()
     states, outs = [], []
@@ -84,8 +87,8 @@ def record_open_loop(b, twin: GpcController, inputs, u0: float, y0: float, name:
     x, step, inst, out = b.x, b.step_fn, b.inst, b.out
     with np.errstate(over="ignore", invalid="ignore"):
         for k, (y, tau, new, r) in enumerate(inputs):
-            yv, rv = real(y), real(r)
-            x.y, x.tau, x.new_measurement, x.r = float(yv), int(tau), bool(new), float(rv)
+            yv, rv = sig(y), sig(r)
+            x.y, x.tau, x.new_measurement, x.r = as_c(yv), int(tau), bool(new), as_c(rv)
             step(inst, x, out)
             ut = twin.step(yv, int(tau), bool(new), rv)
             tb, ob = b.twin_state_bytes(twin), b.twin_out_bytes(twin, ut)
@@ -129,13 +132,52 @@ def _u_of(coef: np.ndarray, r: np.ndarray, yh: np.ndarray, duh: np.ndarray, u_pr
     return np.where(u > u_max, u_max, np.where(u >= u_min, u, u_min))
 
 
+def _fixed_coefficients(qt) -> list[tuple[int, str, int, np.ndarray]]:
+    """As :func:`_coefficients` for a quantised table: each nonzero count nudged by one count away from 0."""
+    out = []
+    for r in range(len(qt.d)):
+        base = np.array([qt.T[r], *qt.S[r], *qt.R[r]], dtype=object)
+        names = ["T"] + [f"S[{i}]" for i in range(len(qt.S[r]))] + [f"R[{i}]" for i in range(1, len(qt.R[r]) + 1)]
+        for j, (c, nm) in enumerate(zip(base, names)):
+            if c == 0:
+                continue
+            nudged = base.copy()
+            nudged[j] = c + (1 if c > 0 else -1)
+            fam, _, idx = nm.partition("[")
+            out.append((r, fam, int(idx.rstrip("]")) if idx else 0, nudged))
+    return out
+
+
+def _u_of_fixed(coef, r, yh, duh, u_prev, u_min: int, u_max: int, n_y: int, n_du: int, fmt) -> np.ndarray:
+    """The fixed-point step's u for arrays of samples (exact integers, the C's rescale)."""
+    from codegen.fixed import rescale
+
+    acc = coef[0] * r
+    for i in range(n_y):
+        acc = acc - coef[1 + i] * yh[:, i]
+    for i in range(n_du):
+        acc = acc - coef[1 + n_y + i] * duh[:, i]
+    u = u_prev + np.array([rescale(int(a), fmt.shift, fmt.rounding) for a in acc], dtype=object)
+    return np.where(u > u_max, u_max, np.where(u >= u_min, u, u_min))
+
+
 def table_coverage(table: RstTable, numeric_type: str, u_min: float, u_max: float,
-                   runs: list[Recorded]) -> TableCoverage:
-    """Rows selected and coefficients observable (module docstring) over ``runs``."""
-    real = np.float32 if numeric_type == "float32" else np.float64
-    bits = np.uint32 if numeric_type == "float32" else np.uint64
+                   runs: list[Recorded], fixed=None) -> TableCoverage:
+    """Rows selected and coefficients observable (module docstring) over ``runs``.
+
+    ``fixed`` = (formats, quantised table) for a fixed-point variant: the
+    coefficients are nudged by one count and the law recomputed in exact
+    integers (``u_min``, ``u_max`` are then ignored: the table's counts).
+    """
+    if fixed is not None:
+        fmt, qt = fixed
+        real = object
+        lo, hi = qt.u_min, qt.u_max
+    else:
+        real = np.float32 if numeric_type == "float32" else np.float64
+        bits = np.uint32 if numeric_type == "float32" else np.uint64
+        lo, hi = real(u_min), real(u_max)
     n_y, n_du = table.n_y, table.n_du
-    lo, hi = real(u_min), real(u_max)
     per_row: dict[int, list[tuple]] = {}
     for run in runs:
         if run.outputs.size == 0:
@@ -149,7 +191,7 @@ def table_coverage(table: RstTable, numeric_type: str, u_min: float, u_max: floa
                 before["duh"][m].astype(real).reshape(-1, n_du), before["u_prev"][m].astype(real),
                 run.outputs["u"][m].astype(real)))
     merged = {r: tuple(np.concatenate(parts) for parts in zip(*chunks)) for r, chunks in per_row.items()}
-    coeffs = _coefficients(table, real)
+    coeffs = _coefficients(table, real) if fixed is None else _fixed_coefficients(fixed[1])
     unobserved = []
     with np.errstate(over="ignore", invalid="ignore"):
         for r, fam, idx, nudged in coeffs:
@@ -157,8 +199,12 @@ def table_coverage(table: RstTable, numeric_type: str, u_min: float, u_max: floa
             seen = False
             if data is not None:
                 rr, yh, duh, up, u = data
-                got = _u_of(nudged, rr, yh, duh, up, lo, hi, n_y, n_du)
-                seen = bool(np.any(got.view(bits) != u.view(bits)))
+                if fixed is not None:
+                    got = _u_of_fixed(nudged, rr, yh, duh, up, lo, hi, n_y, n_du, fixed[0])
+                    seen = bool(np.any(got != u))
+                else:
+                    got = _u_of(nudged, rr, yh, duh, up, lo, hi, n_y, n_du)
+                    seen = bool(np.any(got.view(bits) != u.view(bits)))
             if not seen:
                 unobserved.append(f"row {r} (d = {table.d[r]}) {fam}" + (f"[{idx}]" if fam != "T" else ""))
     selected = tuple(sorted(merged))
@@ -209,13 +255,15 @@ def directed_vectors(twin: GpcController, u0: float, y0: float, y_scale: float, 
     # the sum shows) and y = r = 0 (no S·y terms), an impulse in r makes T·r the whole sum, and the
     # increment it leaves makes R[1], R[2], … dominate the samples after it; an impulse in y does
     # the same for S[0] and the S terms it shifts through.
-    lo, hi = twin.u_min, twin.u_max
+    fmt = getattr(twin, "fmt", None)  # fixed point: the twin holds counts; the vectors are real values
+    lu, ls = (fmt.u.lsb, fmt.s.lsb) if fmt is not None else (1.0, 1.0)
+    lo, hi = twin.u_min * lu, twin.u_max * lu
     u_zero = float(min(max(0.0, float(lo)), float(hi)))
     room = 0.2 * float(hi - lo)
     up = 1.0 if u_zero - float(lo) <= float(hi) - u_zero else -1.0  # move into the range
     for r in rows:
         pattern = _row_prefix(twin, r)
-        t_r, s0 = float(twin.T[r]), float(twin.S[r][0])
+        t_r, s0 = float(twin.T[r]) * ls, float(twin.S[r][0]) * ls
         zeros = [(0.0, pattern[k % n], True, 0.0) for k in range(n + twin.n_du + twin.n_y + 2)]
         if t_r != 0.0:
             seq = zeros[:n] + [(0.0, pattern[n % n], True, up * room / t_r)] + zeros[n + 1:]
@@ -237,7 +285,10 @@ def directed_vectors(twin: GpcController, u0: float, y0: float, y_scale: float, 
     seq += [(y0, 1, False, y0)] * n                    # nothing new
     # Finite values of opposite signs near the type's maximum, with gaps between them: the buffered
     # receiver's interpolation overflows there and must hold (the state stays finite).
-    top = float(np.finfo(np.float32 if twin.dtype is np.float32 else np.float64).max) * 0.9
+    if fmt is not None:  # beyond the word: the sensor saturates, the law rejects it as out of range
+        top = 4.0 * fmt.y.lsb * (1 << (fmt.word - 1))
+    else:
+        top = float(np.finfo(np.float32 if twin.dtype is np.float32 else np.float64).max) * 0.9
     for k in range(4 * n):
         seq.append(((-top if (k // 3) % 2 == 0 else top), 0, k % 3 == 0, y0))
     out.append(("statuses", u0, y0, seq))
@@ -252,7 +303,8 @@ def directed_vectors(twin: GpcController, u0: float, y0: float, y_scale: float, 
 
 def search_vectors(twin: GpcController, table: RstTable, numeric_type: str, u_min: float, u_max: float,
                    y0: float, y_scale: float, runs: list[Recorded], record, *, seed: int = 2024,
-                   budget: int = 1500, length: int = 60) -> list[tuple[str, float, float, list[tuple], Recorded]]:
+                   budget: int = 1500, length: int = 60,
+                   fixed=None) -> list[tuple[str, float, float, list[tuple], Recorded]]:
     """Coverage-guided vectors: random segments kept when they observe a coefficient nothing else has.
 
     Each candidate aims at one unobserved coefficient of row ρ: it resets to
@@ -269,7 +321,7 @@ def search_vectors(twin: GpcController, table: RstTable, numeric_type: str, u_mi
     """
     rng = np.random.default_rng(seed)
     kept = []
-    missing = set(table_coverage(table, numeric_type, u_min, u_max, runs).unobserved)
+    missing = set(table_coverage(table, numeric_type, u_min, u_max, runs, fixed).unobserved)
     # 0: all S·y terms vanish, so a kick in r makes T·r the whole sum.
     levels = [y0, 0.0] + [s * y_scale * 10.0 ** e for e in range(-2, 4) for s in (1.0, -1.0)]
     span = u_max - u_min
@@ -295,7 +347,7 @@ def search_vectors(twin: GpcController, table: RstTable, numeric_type: str, u_mi
                     rr = y_ref + kick
             seq.append((y, pattern[k % n], True, rr))
         rec = record(f"search_{i}", u_start, y_ref, seq)
-        own = table_coverage(table, numeric_type, u_min, u_max, [rec])
+        own = table_coverage(table, numeric_type, u_min, u_max, [rec], fixed)
         gained = missing - set(own.unobserved)
         if gained:
             missing -= gained
@@ -306,12 +358,12 @@ def search_vectors(twin: GpcController, table: RstTable, numeric_type: str, u_mi
 # --- status and path coverage ----------------------------------------------------------------
 
 def status_coverage(runs: list[Recorded], *, scheduled: bool, buffered: bool, u_min: float, u_max: float,
-                    numeric_type: str, window: int) -> tuple[tuple[str, ...], tuple[str, ...]]:
+                    numeric_type: str, window: int, fixed=None) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """(paths seen, paths missed): every status bit set and clear, both clamps, the window's or buffer's paths."""
     from codegen.controllers import (STATUS_BUFFER_GAP, STATUS_DELAY_CLAMPED, STATUS_MEASUREMENT_MISSING,
                                      STATUS_NONFINITE_INPUT, STATUS_SATURATED)
 
-    real = np.float32 if numeric_type == "float32" else np.float64
+    real = {"float32": np.float32, "float64": np.float64}.get(numeric_type, np.int64)
     bits = {"SATURATED": STATUS_SATURATED, "MEASUREMENT_MISSING": STATUS_MEASUREMENT_MISSING,
             "NONFINITE_INPUT": STATUS_NONFINITE_INPUT}
     if scheduled:
@@ -322,7 +374,7 @@ def status_coverage(runs: list[Recorded], *, scheduled: bool, buffered: bool, u_
     want += ["u clamped at u_max", "u clamped at u_min", "first frame after reset"]
     want += ["buffer ring wraps"] if buffered else ["window full", "window ring wraps"]
     seen = set()
-    hi, lo = real(u_max), real(u_min)
+    hi, lo = (real(u_max), real(u_min)) if fixed is None else (fixed[1].u_max, fixed[1].u_min)
     for run in runs:
         if run.outputs.size == 0:
             continue

@@ -31,8 +31,18 @@ GOLDEN_SLICES = {"step_up": 400, "saturation": 1300, "faults": 2500}
 _COLUMNS = "scenario,k,y,tau,new,r,u,delay,row,status"
 
 
-def golden_path(config_source: str | Path, prefix: str, golden_dir: Path | str = GOLDEN_DIR) -> Path:
-    return Path(golden_dir) / f"{Path(config_source).stem}__{prefix}.csv"
+def golden_path(config_source: str | Path, prefix: str, golden_dir: Path | str = GOLDEN_DIR,
+                numeric_type: str = "float32") -> Path:
+    """The golden file of a variant; a fixed-point one has its own (a prefix may exist in both)."""
+    tail = "__fixed" if numeric_type == "fixed" else ""
+    return Path(golden_dir) / f"{Path(config_source).stem}__{prefix}{tail}.csv"
+
+
+def _types(nt: str, size: int = 4):
+    """(value dtype, raw-bits dtype) of a numeric type; fixed point by its word size in bytes."""
+    if nt == "fixed":
+        return (np.int16, np.uint16) if size == 2 else (np.int32, np.uint32)
+    return REAL[nt], UINT[nt]
 
 
 def _hex(bits: np.ndarray, width: int) -> list[str]:
@@ -42,12 +52,17 @@ def _hex(bits: np.ndarray, width: int) -> list[str]:
 def golden_text(variant: CVariant, config_source: str | Path, runs: dict) -> str:
     """The CSV of the golden vectors from bit-exact SIL runs (``{scenario: SilRun}``)."""
     nt = variant.numeric_type
-    width = 8 if nt == "float32" else 16
+    any_run = next(iter(runs.values()), None)
+    size = any_run.y_in.dtype.itemsize if any_run is not None else 4
+    width = 2 * size if nt == "fixed" else 8 if nt == "float32" else 16
     out = io.StringIO()
     sha = variant.provenance["sha256"] if variant.provenance else "unknown"
     out.write(f"# golden vectors of {variant.prefix} ({variant.method}, {nt}) for {Path(config_source).name}\n")
     out.write(f"# numeric_type: {nt}\n# method: {variant.method}\n# design_sha256: {sha}\n")
-    out.write("# y, r, u: raw IEEE-754 bits; each scenario block starts from <prefix>_init.\n")
+    if nt == "fixed":
+        out.write("# y, r, u: counts as two's complement bits; each scenario block starts from <prefix>_init.\n")
+    else:
+        out.write("# y, r, u: raw IEEE-754 bits; each scenario block starts from <prefix>_init.\n")
     out.write("# regenerate (only when the change of behaviour is intended): codegen verify --update-golden\n")
     out.write(_COLUMNS + "\n")
     for name, keep in GOLDEN_SLICES.items():
@@ -55,7 +70,7 @@ def golden_text(variant: CVariant, config_source: str | Path, runs: dict) -> str
         if run is None:
             continue
         m = min(keep, run.n)
-        u_bits = UINT[nt]
+        u_bits = _types(nt, size)[1]
         ys = _hex(run.y_in[:m].view(u_bits), width)
         rs = _hex(run.r_in[:m].view(u_bits), width)
         us = _hex(np.ascontiguousarray(run.outputs["u"][:m]).view(u_bits), width)
@@ -96,8 +111,8 @@ def read_golden(path: Path) -> tuple[dict[str, str], dict[str, dict[str, np.ndar
         if len(cells) != 10:
             raise VerifyError(f"{path}: line {lineno}: expected 10 columns")
         blocks.setdefault(cells[0], []).append(cells[1:])
-    if meta.get("numeric_type") not in REAL:
-        raise VerifyError(f"{path}: no '# numeric_type: float32|float64' line")
+    if meta.get("numeric_type") not in (*REAL, "fixed"):
+        raise VerifyError(f"{path}: no '# numeric_type: float32|float64|fixed' line")
     out = {}
     for name, rows in blocks.items():
         try:
@@ -147,7 +162,8 @@ def compare_golden(b: CBinding, variant: CVariant, path: Path) -> GoldenResult:
     if meta["numeric_type"] != nt:
         return GoldenResult(str(path), 0, 0, None, note=f"golden vectors are {meta['numeric_type']}, "
                                                           f"the C is {nt}")
-    real, ubits = REAL[nt], UINT[nt]
+    real, ubits = _types(nt, b.ffi.sizeof(f"{b.prefix}_real_t"))
+    as_c = int if nt == "fixed" else float
     x, out, inst, step = b.x, b.out, b.inst, b.step_fn
     total = differing = 0
     first = None
@@ -158,7 +174,7 @@ def compare_golden(b: CBinding, variant: CVariant, path: Path) -> GoldenResult:
         got_u = np.empty(len(y), dtype=real)
         got = np.empty((len(y), 3), dtype=np.int64)
         for k in range(len(y)):
-            x.y, x.tau, x.new_measurement, x.r = float(y[k]), int(col["tau"][k]), bool(col["new"][k]), float(r[k])
+            x.y, x.tau, x.new_measurement, x.r = as_c(y[k]), int(col["tau"][k]), bool(col["new"][k]), as_c(r[k])
             step(inst, x, out)
             got_u[k] = out.u
             got[k] = (out.delay, out.row, out.status)
@@ -168,7 +184,7 @@ def compare_golden(b: CBinding, variant: CVariant, path: Path) -> GoldenResult:
         differing += int(np.count_nonzero(bad))
         if bad.any() and first is None:
             k = int(np.argmax(bad))
-            w = 8 if nt == "float32" else 16
+            w = 2 * np.dtype(ubits).itemsize
             first = (f"{name} sample {k}: C u=0x{int(got_u[k:k + 1].view(ubits)[0]):0{w}x} delay={got[k, 0]} "
                      f"row={got[k, 1]} status={got[k, 2]}; golden u=0x{int(col['u'][k]):0{w}x} "
                      f"delay={want[k, 0]} row={want[k, 1]} status={want[k, 2]}")

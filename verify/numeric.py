@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from codegen.fixed import sensor_counts, to_counts
+from codegen.fixed import sensor_counts
 
 __all__ = ["FloatCodec", "FixedCodec", "codec_of"]
 
@@ -67,7 +67,7 @@ class FixedCodec:
         return math.ldexp(int(u), -self._fu)
 
     def u_arg(self, u0: float) -> int:
-        return to_counts(u0, self._fu)
+        return sensor_counts(u0, self._fu, self._w)
 
     def y_arg(self, y0: float) -> int:
         return sensor_counts(y0, self._fy, self._w)

@@ -11,7 +11,7 @@ from .suite import ScenarioResult, VariantResult, VerifyReport
 
 __all__ = ["summary_table", "report_markdown", "report_json", "report_files"]
 
-_NT = {"float32": "f32", "float64": "f64"}
+_NT = {"float32": "f32", "float64": "f64", "fixed": "fixed"}
 
 
 def _g(x: float | None, digits: int = 2) -> str:

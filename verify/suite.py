@@ -208,8 +208,9 @@ def _other_type_module(cfg: Config, variant: CVariant, other: str, build_root: P
         shutil.rmtree(work, ignore_errors=True)
 
 
-def _sil_as_loop(run, sc: Scenario) -> LoopRun:
-    return LoopRun(sc.name, run.y, np.asarray(run.states["u_prev"], dtype=np.float64), run.u_applied,
+def _sil_as_loop(run, sc: Scenario, u_scale: float = 1.0) -> LoopRun:
+    """A SIL run as a loop (u in volts: ``u_scale`` is a fixed-point variant's 2^−FRAC_U)."""
+    return LoopRun(sc.name, run.y, np.asarray(run.states["u_prev"], dtype=np.float64) * u_scale, run.u_applied,
                    np.asarray(sc.r, dtype=np.float64), (run.outputs["status"] & 1) > 0,
                    np.asarray(run.outputs["row"], dtype=np.int64), run.states, run.init_state)
 
@@ -319,7 +320,7 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
                 arm_bin = armmod.cross_build(c_dir, v.prefix, v.numeric_type, build_root.parent / "arm")
             except (CBuildError, ValueError) as exc:
                 arm_fail = f"cross build failed: {_one_line(exc)}"
-        path = golden_path(cfg.source, v.prefix, golden_dir)
+        path = golden_path(cfg.source, v.prefix, golden_dir, v.numeric_type)
         task = _HostTask(cfg, c_dir.resolve(), prefixes, build_root, v, scenarios, regression, coverage,
                          path if golden and path.is_file() else None, golden and update_golden)
         out = run_isolated(_host_checks, task, timeout=timeout)
@@ -405,7 +406,7 @@ def _host_checks(probe: Probe, task: _HostTask) -> dict:
     md = design_method(cfg, v.method, check=False, analyse=False)
     tab = rg.RowTables.of(md)
     ob = None
-    if task.regression:
+    if task.regression and v.numeric_type != "fixed":  # fixed point: against the float64 design only
         other = "float64" if v.numeric_type == "float32" else "float32"
         probe.phase("load", f"the {other} C rendered from {Path(cfg.source).name}")
         omod, oprefix = _other_type_module(cfg, v, other, task.build_root)
@@ -521,7 +522,25 @@ def _arm_check(binary, fail: str, run, v: CVariant, u0: float, y0: float) -> tup
     return msg, False
 
 
+def _regress_fixed(cfg, md, tab, sc, plant, run, v, res: ScenarioResult, links, u0, y0, a) -> None:
+    from codegen.fixed_render import fixed_design
+
+    from . import fixed_regression as fr
+
+    fmt, qt, _ = fixed_design(cfg, md.table)
+    res.per_step = fr.per_step_fixed(tab, fmt, qt, run.states, run.init_state, a.u_min, a.u_max)
+    here = {"name": "C fixed", "run": _sil_as_loop(run, sc, fmt.u.lsb),
+            "eps": fr.eps_of_fixed_run(tab, fmt, qt, run.states, run.init_state)}
+    dc = rg.design_controller(cfg, v.method, md)
+    ld = run_loop(dc, plant, sc, u0=u0, y0=y0, real=np.float64, links=links)
+    design = {"name": "design", "run": ld, "eps": rg.eps_of_design_run(tab, ld.states, ld.rows)}
+    res.closed_loops = [rg.closed_loop(cfg, md, tab, sc, plant.kind, here, design)]
+
+
 def _regress(cfg, md, tab, sc, plant, run, v, ob, res: ScenarioResult, links, u0, y0, a) -> None:
+    if v.numeric_type == "fixed":
+        _regress_fixed(cfg, md, tab, sc, plant, run, v, res, links, u0, y0, a)
+        return
     res.per_step = rg.per_step(tab, v.numeric_type, run.states, run.init_state, a.u_min, a.u_max)
     here = {"name": f"C {v.numeric_type}", "run": _sil_as_loop(run, sc),
             "eps": rg.eps_of_c_run(tab, v.numeric_type, run.states, run.init_state)}
@@ -561,23 +580,28 @@ def _coverage(vr: VariantResult, b, twin, md, cfg: Config, runs: dict, probe: Pr
             vr.directed.append((name, len(seq), m))
         return rec
 
+    fixed = None
+    if vr.variant.numeric_type == "fixed":
+        from codegen.fixed_render import fixed_design
+
+        fixed = fixed_design(cfg, md.table)[:2]
     scale = abs(cfg.compare.step) or 1e-3
     for name, u0, y0, seq in cv.directed_vectors(twin, cfg.model.u0, cfg.model.y0, scale):
         recs.append(record(name, u0, y0, seq))
     if any(m is not None for _, _, m in vr.directed):
         return
     kept = cv.search_vectors(twin, md.table, vr.variant.numeric_type, a.u_min, a.u_max, cfg.model.y0, scale,
-                             recs, search)
+                             recs, search, fixed=fixed)
     # The search's vectors that added coverage join the directed ones (already run and compared).
     for name, u0, y0, seq, rec in kept:
         vr.directed.append((name, len(seq), None))
         vr.directed_seqs.append((name, u0, y0, seq))
         recs.append(rec)
     probe.phase("coverage", "tables and paths", sum(r.outputs.size for r in recs))
-    vr.coverage = cv.table_coverage(md.table, vr.variant.numeric_type, a.u_min, a.u_max, recs)
+    vr.coverage = cv.table_coverage(md.table, vr.variant.numeric_type, a.u_min, a.u_max, recs, fixed)
     vr.paths_seen, vr.paths_missed = cv.status_coverage(
         recs, scheduled=md.scheduled, buffered=md.buffer_delay is not None, u_min=a.u_min, u_max=a.u_max,
-        numeric_type=vr.variant.numeric_type, window=cfg.gpc.schedule_window)
+        numeric_type=vr.variant.numeric_type, window=cfg.gpc.schedule_window, fixed=fixed)
 
 
 def _structural(c_dir: Path, v: CVariant, cfg: Config, runs: dict, seqs: list, build_root: Path, arm_mode: str):
