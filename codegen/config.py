@@ -870,6 +870,8 @@ def config_to_toml(cfg: Config, header: str = "") -> str:
     for name, obj in sections:
         lines.append(f"[{name}]")
         for f in dataclasses.fields(obj):
+            if getattr(obj, f.name) == ():
+                continue  # an empty list means "not set" (e.g. codegen.fixed.y_range: derived)
             lines.append(f"{_TOML_NAMES.get(f.name, f.name)} = {_toml_value(getattr(obj, f.name))}")
         lines.append("")
     net = cfg.network

@@ -90,7 +90,7 @@ def test_every_variant_compiles_warning_free_and_links_side_by_side(tmp_path, co
         (tmp_path / name).write_text(text)
     (tmp_path / "main.c").write_text(_MAIN)
     sources = sorted(str(p) for p in tmp_path.glob("clutch_gpc_*.c"))
-    assert len(sources) == 8  # four methods, two .c each
+    assert len(sources) == 10  # four methods and the fixed-point variant, two .c each
     exe = tmp_path / "prog"
     proc = subprocess.run([cc, *STRICT, "-I", str(tmp_path), *sources, str(tmp_path / "main.c"), "-o", str(exe)],
                           capture_output=True, text=True)
@@ -153,10 +153,10 @@ def test_cli_check_exit_status_and_diff(tmp_path, capsys):
     cap = capsys.readouterr()
     assert "\n-    /* 5. acc  = T r" in cap.out and "\n+    /* 5. acc = T r" in cap.out
     assert "differs" in cap.err and "codegen build" in cap.err
-    # --all writes the four variants; --check --all sees them as current.
+    # --all writes the four variants and the fixed-point one; --check --all sees them as current.
     assert main(["build", "--config", str(CONFIG), "--out", str(tmp_path / "all"), "--all"]) == 0
     assert main(["build", "--config", str(CONFIG), "--out", str(tmp_path / "all"), "--all", "--check"]) == 0
-    assert len(list((tmp_path / "all").glob("clutch_gpc_*"))) == 16
+    assert len(list((tmp_path / "all").glob("clutch_gpc_*"))) == 20  # and the fixed-point variant
 
 
 def test_cli_errors_are_one_line_with_exit_status_2(tmp_path, capsys):

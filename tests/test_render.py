@@ -245,7 +245,7 @@ def test_output_is_byte_identical_across_processes_and_hash_seeds():
         out, err = p.communicate(timeout=120)
         assert p.returncode == 0, err
         outs.append(json.loads(out))
-    assert outs[0] == outs[1] and len(outs[0]) == 16  # four methods × four files
+    assert outs[0] == outs[1] and len(outs[0]) == 20  # four methods and the fixed-point variant × four files
     from codegen.build import render_all
     here = {n: hashlib.sha256(t.encode()).hexdigest() for n, t in render_all(load_config(CONFIG), True,
                                                                              analyse=False).items()}
