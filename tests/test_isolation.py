@@ -169,16 +169,16 @@ def test_a_fault_in_a_directed_vector_names_the_vector(tmp_path, cfg):
 
 
 def test_the_other_variants_still_run(tmp_path, cfg):
-    """--all build: the gain-scheduled variant segfaults; the three others pass, each in its own child."""
+    """--all build: the gain-scheduled variant segfaults; the others (and the fixed-point one) pass, each in its own child."""
     need_tool("cc")
     files = render_all(cfg, True, analyse=False)
     d = _write(_inject(files, "clutch_gpc_gs", "segfault", TAU), tmp_path / "c")
     rep = verify_c_dir(cfg, d, **QUICK)
     by = {v.variant.prefix: v for v in rep.variants}
-    assert set(by) == {"clutch_gpc_gs", "clutch_gpc_avg", "clutch_gpc_id", "clutch_gpc_buf"}
+    assert set(by) == {"clutch_gpc_gs", "clutch_gpc_avg", "clutch_gpc_id", "clutch_gpc_buf", "clutch_gpc_fx"}
     assert rep.exit_status == 1
     assert by["clutch_gpc_gs"].fault is not None and by["clutch_gpc_gs"].fault.detail == "SIGSEGV"
-    for p in ("clutch_gpc_avg", "clutch_gpc_id", "clutch_gpc_buf"):
+    for p in ("clutch_gpc_avg", "clutch_gpc_id", "clutch_gpc_buf", "clutch_gpc_fx"):
         assert by[p].fault is None and by[p].ok, summary_table(rep)
         assert all(s.bit_exact for s in by[p].scenarios)
 
