@@ -64,14 +64,14 @@ def test_the_folders_hold_every_template_branch(folders):
     other = texts["float32_other_branches"]["clutch_gpc_gs.c"]
     assert "d_hat < CLUTCH_GPC_GS_D_MIN" in other and "if (inst->seen) {" in other
     assert "typedef double" in texts["float64_loops"]["clutch_gpc_gs.h"]
-    assert all(len([f for f in t if f.endswith(".c")]) == 8 for t in texts.values())
+    assert all(len([f for f in t if f.endswith(".c")]) == 10 for t in texts.values())  # with the fixed-point one
 
 
 def test_every_variant_has_no_undocumented_misra_finding_and_no_stale_deviation(results):
     for name, r in results.items():
         print(name, r.summary())
         assert r.tool == "cppcheck-misra" and r.version.startswith("Cppcheck ")
-        assert r.flags == ("--addon=misra", "--std=c99") and len(r.files) == 8
+        assert r.flags == ("--addon=misra", "--std=c99") and len(r.files) == 10
         assert not r.undocumented, name + ":\n" + "\n".join(f.text() for f in r.undocumented)
         assert not r.stale, (name, r.stale)
         assert r.passed
@@ -132,8 +132,10 @@ def test_unused_macros_ignore_comments_and_count_every_file():
                "#define X_F(a) (a)\n#endif /* X_H */\n",
         "x.c": '#include "x.h"\nunsigned f(void) { return X_A; } /* X_B */\nconst char *s = "X_B";\n',
     }
-    assert unused_macros(files) == [("x.h", 5, "X_B")]
-    assert [(d.rule, d.file, d.line, d.symbol) for d in deviations([files])] == [("2.5", "x.h", 5, "X_B")]
+    # Function-like macros count too (cppcheck reports them under 2.5 as well).
+    assert unused_macros(files) == [("x.h", 5, "X_B"), ("x.h", 6, "X_F")]
+    assert [(d.rule, d.file, d.line, d.symbol) for d in deviations([files])] == [("2.5", "x.h", 5, "X_B"),
+                                                                                ("2.5", "x.h", 6, "X_F")]
 
 
 def test_the_record_is_deterministic_and_reads_back():

@@ -10,6 +10,13 @@ run under ``qemu-arm``; both answers are decoded into numpy arrays and
 compared bit for bit with the Python twin (:class:`codegen.controllers.GpcController`),
 whose answers :func:`twin_outputs` puts into the same form.
 
+Numeric types: ``"float32"`` and ``"float64"`` (values are IEEE-754 bits),
+and ``"fixed"`` (``typedef int32_t`` or ``int16_t <prefix>_real_t``: y and r
+are counts of the y format, u counts of the u format, the reset's u0 and y0
+counts too; the twin is :class:`codegen.fixed_law.FixedGpcController`). A
+fixed-point stimulus and response carry a flag bit, so that neither side can
+take the other's integers for floats of the same size.
+
 Every compiler is run on absolute paths, without changing the working
 directory, and its exit status is checked (:class:`verify.cbuild.CBuildError`
 with the diagnostics). A missing tool raises :class:`ToolNotFoundError`
@@ -52,6 +59,7 @@ __all__ = [
     "CORTEX_M4_CC",
     "CORTEX_M4_FLAGS",
     "DEFAULT_WORK_DIR",
+    "NUMERIC_TYPES",
     "QEMU_ARM",
     "RUNNER_SOURCE",
     "TOOL_PACKAGES",
@@ -67,6 +75,7 @@ __all__ = [
     "find_tool",
     "first_mismatch",
     "header_real_type",
+    "header_value_type",
     "host_build",
     "run_on_host",
     "run_on_qemu",
@@ -108,9 +117,13 @@ TOOL_PACKAGES = {
 }
 
 _REALS = {"float32": (np.float32, np.uint32), "float64": (np.float64, np.uint64)}
+_FIXED = "fixed"
+_FIXED_WORDS = {2: np.int16, 4: np.int32}  # value size in bytes -> the fixed-point word
+NUMERIC_TYPES = (*_REALS, _FIXED)
 _KIND_STEP, _KIND_RESET = 0, 1
 _FLAG_STATE = 1
 _FLAG_BUFFERED = 2  # response only: the buffered-method state layout
+_FLAG_FIXED = 4     # stimulus and response: the values are fixed-point counts (not IEEE-754 bits)
 _IN_MAGIC, _OUT_MAGIC, _VERSION = b"GPCI", b"GPCO", 1
 _OUT_HEADER = np.dtype([("magic", "S4"), ("version", "<u2"), ("real_size", "<u2"), ("flags", "<u4"),
                         ("n_y", "<u4"), ("n_du", "<u4"), ("window", "<u4")])
@@ -158,22 +171,39 @@ def _tool_id(tool: str) -> str:
 
 # --- building -------------------------------------------------------------------
 
-def header_real_type(c_dir: Path | str, prefix: str) -> str:
-    """``"float32"`` or ``"float64"``: the real type of ``<prefix>.h`` in ``c_dir``.
+_HEADER_TYPES = {"float": ("float32", 4), "double": ("float64", 8), "int32_t": (_FIXED, 4), "int16_t": (_FIXED, 2)}
+
+
+def header_value_type(c_dir: Path | str, prefix: str) -> tuple[str, int]:
+    """(numeric type, bytes per value) of ``<prefix>.h`` in ``c_dir``: ``("float32", 4)``,
+    ``("float64", 8)``, ``("fixed", 4)`` or ``("fixed", 2)``.
 
     Raises
     ------
     FileNotFoundError
         When the header is missing.
     ValueError
-        When it declares no ``<prefix>_real_t`` of type float or double.
+        When it declares no ``<prefix>_real_t`` of type float, double, int32_t or int16_t.
     """
     path = Path(c_dir) / f"{prefix}.h"
     text = path.read_text(encoding="utf-8")
-    m = re.search(rf"typedef\s+(float|double)\s+{re.escape(prefix)}_real_t\s*;", text)
+    m = re.search(rf"typedef\s+(float|double|int32_t|int16_t)\s+{re.escape(prefix)}_real_t\s*;", text)
     if m is None:
-        raise ValueError(f"{path}: no `typedef float|double {prefix}_real_t;`")
-    return "float32" if m.group(1) == "float" else "float64"
+        raise ValueError(f"{path}: no `typedef float|double|int32_t|int16_t {prefix}_real_t;`")
+    return _HEADER_TYPES[m.group(1)]
+
+
+def header_real_type(c_dir: Path | str, prefix: str) -> str:
+    """``"float32"``, ``"float64"`` or ``"fixed"``: the value type of ``<prefix>.h`` in ``c_dir``.
+
+    Raises
+    ------
+    FileNotFoundError
+        When the header is missing.
+    ValueError
+        When it declares no ``<prefix>_real_t`` of type float, double, int32_t or int16_t.
+    """
+    return header_value_type(c_dir, prefix)[0]
 
 
 def _check_args(c_dir: Path | str, prefix: str, real: str | None) -> tuple[Path, str, list[Path]]:
@@ -187,11 +217,28 @@ def _check_args(c_dir: Path | str, prefix: str, real: str | None) -> tuple[Path,
     found = header_real_type(c_dir, prefix)
     if real is None:
         real = found
-    if real not in _REALS:
-        raise ValueError(f"real must be 'float32' or 'float64' (got {real!r})")
+    if real not in NUMERIC_TYPES:
+        raise ValueError(f"real must be 'float32', 'float64' or 'fixed' (got {real!r})")
     if real != found:
         raise ValueError(f"{files[0]} declares {found}, not the {real} asked for")
     return c_dir, real, files
+
+
+def _value_size(c_dir: Path, prefix: str) -> int:
+    """Bytes per value of the header's ``<prefix>_real_t`` (the runner's ``-DGPC_REAL_SIZE``)."""
+    return header_value_type(c_dir, prefix)[1]
+
+
+def _value_dtype(real: str, size: int | None = None) -> np.dtype:
+    """The little-endian numpy type of one value: the float, or the fixed-point word of ``size`` bytes (default 4)."""
+    if real == _FIXED:
+        size = 4 if size is None else size
+        if size not in _FIXED_WORDS:
+            raise ValueError(f"a fixed-point value has 2 or 4 bytes (got {size})")
+        return np.dtype(_FIXED_WORDS[size]).newbyteorder("<")
+    if real not in _REALS:
+        raise ValueError(f"real must be 'float32', 'float64' or 'fixed' (got {real!r})")
+    return np.dtype(_REALS[real][0]).newbyteorder("<")
 
 
 def _is_buffered(c_dir: Path, prefix: str) -> bool:
@@ -204,7 +251,7 @@ def _build_runner(cc: str, flags: Sequence[str], c_dir: Path | str, prefix: str,
                   work_dir: Path | str, tag: str) -> Path:
     c_dir, real, files = _check_args(c_dir, prefix, real)
     cc_path = find_tool(cc)
-    real_size = np.dtype(_REALS[real][0]).itemsize
+    real_size = _value_size(c_dir, prefix)
     defines = (f"-DGPC_PREFIX={prefix}", f'-DGPC_HEADER="{prefix}.h"', f"-DGPC_REAL_SIZE={real_size}",
                f"-DGPC_BUFFERED={int(_is_buffered(c_dir, prefix))}")
     all_flags = (*flags, *STRICT_FLAGS, *defines)
@@ -231,7 +278,7 @@ def cross_build(c_dir: Path | str, prefix: str, real: str | None = None,
         Folder with ``<prefix>.h``, ``.c``, ``_tables.h``, ``_tables.c``.
     prefix : str
         The generated C's prefix.
-    real : {"float32", "float64"}, optional
+    real : {"float32", "float64", "fixed"}, optional
         The real type expected; checked against the header (and, through
         ``-DGPC_REAL_SIZE``, by the compiler). Default: the header's.
     work_dir : path
@@ -277,13 +324,14 @@ def host_build(c_dir: Path | str, prefix: str, real: str | None = None,
 
 # --- the binary layout ------------------------------------------------------------
 
-def _stimulus_dtype(real: str) -> np.dtype:
-    f = np.dtype(_REALS[real][0]).newbyteorder("<")
+def _stimulus_dtype(real: str, size: int | None = None) -> np.dtype:
+    f = _value_dtype(real, size)
     return np.dtype([("kind", "u1"), ("new", "u1"), ("tau", "<u2"), ("a", f), ("b", f)])
 
 
-def _state_dtype(real: str, n_y: int, n_du: int, window: int, buffered: bool = False) -> np.dtype:
-    f = np.dtype(_REALS[real][0]).newbyteorder("<")
+def _state_dtype(real: str, n_y: int, n_du: int, window: int, buffered: bool = False,
+                 size: int | None = None) -> np.dtype:
+    f = _value_dtype(real, size)
     if buffered:  # ``window`` is then N_BUF
         return np.dtype([("yh", f, (n_y,)), ("duh", f, (n_du,)), ("u_prev", f), ("r_prev", f),
                          ("yb", f, (window,)), ("row", "<u4"), ("status", "<u4"), ("yb_have", "u1", (window,)),
@@ -293,48 +341,88 @@ def _state_dtype(real: str, n_y: int, n_du: int, window: int, buffered: bool = F
                      ("tau_pos", "<u2"), ("tau_count", "<u2"), ("seen", "u1")])
 
 
-def _output_dtype(real: str, state: np.dtype | None) -> np.dtype:
-    f = np.dtype(_REALS[real][0]).newbyteorder("<")
+def _output_dtype(real: str, state: np.dtype | None, size: int | None = None) -> np.dtype:
+    f = _value_dtype(real, size)
     fields = [("u", f), ("delay", "<u4"), ("row", "<u4"), ("status", "<u4")]
     if state is not None:
         fields.append(("state", state))
     return np.dtype(fields)
 
 
-def encode_stimulus(y, tau, new, r, *, u0: float = 0.0, y0: float = 0.0, real: str = "float32",
-                    state: bool = False) -> bytes:
+def _fixed_word(y, word: int | None) -> int:
+    """Bytes per fixed-point value: ``word`` (16 or 32 bits) when given, else 2 for int16 data, else 4."""
+    if word is None:
+        return 2 if np.asarray(y).dtype == np.int16 else 4
+    if word not in (16, 32):
+        raise ValueError(f"a fixed-point word has 16 or 32 bits (got {word})")
+    return word // 8
+
+
+def _counts(name: str, a, size: int) -> np.ndarray:
+    """``a`` as fixed-point counts of ``size`` bytes: integers within the word, else ValueError (never wrapped)."""
+    a = np.asarray(a)
+    if a.size and not np.issubdtype(a.dtype, np.integer):
+        raise ValueError(f"fixed point: {name} must hold integer counts (got {a.dtype}; convert with "
+                         "verify.numeric.codec_of(twin))")
+    info = np.iinfo(_FIXED_WORDS[size])
+    if a.size and (int(a.min()) < info.min or int(a.max()) > info.max):
+        raise ValueError(f"fixed point: {name} holds counts outside the {8 * size}-bit word")
+    return a
+
+
+def _count_arg(name: str, v, size: int) -> int:
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
+        raise ValueError(f"fixed point: {name} must be an integer count (got {v!r}; convert with "
+                         "verify.numeric.codec_of(twin).u_arg / .y_arg)")
+    return int(_counts(name, np.asarray([int(v)]), size)[0])
+
+
+def encode_stimulus(y, tau, new, r, *, u0: float = 0, y0: float = 0, real: str = "float32",
+                    state: bool = False, word: int | None = None) -> bytes:
     """The runner's input: a reset to (u0, y0), then one step record per sample.
 
     Parameters
     ----------
-    y, r : array_like of float
+    y, r : array_like of float, or of int for ``"fixed"``
         Received measurement and setpoint per sample; rounded once to
-        ``real`` (as the twin's ``step`` does).
+        ``real`` (as the twin's ``step`` does). Fixed point: counts of the
+        y format (the sensor's conversion is the caller's,
+        :mod:`verify.numeric`), integers within the word.
     tau : array_like of int
         Age of the measurement in samples, 0..65535.
     new : array_like of bool
         Whether a new frame arrived.
-    u0, y0 : float
-        Arguments of ``<prefix>_reset`` before the first sample.
-    real : {"float32", "float64"}
+    u0, y0 : float, or int for ``"fixed"``
+        Arguments of ``<prefix>_reset`` before the first sample; fixed
+        point: counts of the u and the y format (a float is refused, so that
+        volts are never taken for counts).
+    real : {"float32", "float64", "fixed"}
         The build's real type.
     state : bool
         Ask the runner for the instance state after every step.
+    word : {16, 32}, optional
+        Fixed point: the word length (default: 16 when ``y`` is an int16
+        array, else 32).
 
     Raises
     ------
     ValueError
-        On arrays of different lengths, not one-dimensional, or a tau out of range.
+        On arrays of different lengths, not one-dimensional, or a tau out of
+        range; fixed point: on values that are not integers within the word.
     """
-    if real not in _REALS:
-        raise ValueError(f"real must be 'float32' or 'float64' (got {real!r})")
-    ftype = _REALS[real][0]
+    if real not in NUMERIC_TYPES:
+        raise ValueError(f"real must be 'float32', 'float64' or 'fixed' (got {real!r})")
+    fixed = real == _FIXED
+    size = _fixed_word(y, word) if fixed else None
     y, tau, new, r = (np.asarray(a) for a in (y, tau, new, r))
     if any(a.ndim != 1 for a in (y, tau, new, r)) or not len(y) == len(tau) == len(new) == len(r):
         raise ValueError(f"y, tau, new, r must be 1-D of one length (got shapes "
                          f"{y.shape}, {tau.shape}, {new.shape}, {r.shape})")
     if tau.size and (not np.issubdtype(tau.dtype, np.integer) or tau.min() < 0 or tau.max() > 65535):
         raise ValueError("tau must hold integers in 0..65535")
+    if fixed:
+        return _encode_fixed(y, tau, new, r, _count_arg("u0", u0, size), _count_arg("y0", y0, size), size, state)
+    ftype = _REALS[real][0]
     rec = np.zeros(len(y) + 1, dtype=_stimulus_dtype(real))
     rec[0] = (_KIND_RESET, 0, 0, ftype(u0), ftype(y0))
     rec["kind"][1:] = _KIND_STEP
@@ -344,6 +432,22 @@ def encode_stimulus(y, tau, new, r, *, u0: float = 0.0, y0: float = 0.0, real: s
         rec["a"][1:] = y.astype(ftype)
         rec["b"][1:] = r.astype(ftype)
     header = np.array([(_IN_MAGIC, _VERSION, np.dtype(ftype).itemsize, _FLAG_STATE if state else 0, 0)],
+                      dtype=[("magic", "S4"), ("version", "<u2"), ("real_size", "<u2"), ("flags", "<u4"),
+                             ("reserved", "<u4")])
+    return header.tobytes() + rec.tobytes()
+
+
+def _encode_fixed(y, tau, new, r, u0: int, y0: int, size: int, state: bool) -> bytes:
+    y, r = _counts("y", y, size), _counts("r", r, size)
+    rec = np.zeros(len(y) + 1, dtype=_stimulus_dtype(_FIXED, size))
+    rec[0] = (_KIND_RESET, 0, 0, u0, y0)
+    rec["kind"][1:] = _KIND_STEP
+    rec["new"][1:] = new.astype(bool)
+    rec["tau"][1:] = tau
+    rec["a"][1:] = y
+    rec["b"][1:] = r
+    flags = _FLAG_FIXED | (_FLAG_STATE if state else 0)
+    header = np.array([(_IN_MAGIC, _VERSION, size, flags, 0)],
                       dtype=[("magic", "S4"), ("version", "<u2"), ("real_size", "<u2"), ("flags", "<u4"),
                              ("reserved", "<u4")])
     return header.tobytes() + rec.tobytes()
@@ -368,7 +472,9 @@ class RunnerOutputs:
 
     @property
     def u_bits(self) -> np.ndarray:
-        """u as raw bits (uint32 or uint64)."""
+        """u as raw bits (uint32 or uint64; fixed point: the counts' bits, uint16 or uint32)."""
+        if self.real == _FIXED:
+            return self.u.view(f"u{self.u.dtype.itemsize}")
         return self.u.view(_REALS[self.real][1])
 
     def __len__(self) -> int:
@@ -390,19 +496,24 @@ def decode_outputs(data: bytes) -> RunnerOutputs:
     h = np.frombuffer(data[:hs], dtype=_OUT_HEADER)[0]
     if bytes(h["magic"]) != _OUT_MAGIC or int(h["version"]) != _VERSION:
         raise RunnerError("runner response has a wrong magic or version")
-    real = {4: "float32", 8: "float64"}.get(int(h["real_size"]))
+    size = int(h["real_size"])
+    if int(h["flags"]) & _FLAG_FIXED:
+        real = _FIXED if size in _FIXED_WORDS else None
+    else:
+        real = {4: "float32", 8: "float64"}.get(size)
     if real is None:
-        raise RunnerError(f"runner response has real size {int(h['real_size'])}")
+        raise RunnerError(f"runner response has real size {size}"
+                          + (" for fixed point" if int(h["flags"]) & _FLAG_FIXED else ""))
     state = (_state_dtype(real, int(h["n_y"]), int(h["n_du"]), int(h["window"]),
-                          bool(int(h["flags"]) & _FLAG_BUFFERED))
+                          bool(int(h["flags"]) & _FLAG_BUFFERED), size)
              if int(h["flags"]) & _FLAG_STATE else None)
-    dt = _output_dtype(real, state)
+    dt = _output_dtype(real, state, size)
     body = data[hs:]
     if len(body) % dt.itemsize:
         raise RunnerError(f"runner response body of {len(body)} bytes is not a whole number "
                           f"of {dt.itemsize}-byte records")
     rec = np.frombuffer(body, dtype=dt)
-    ftype = _REALS[real][0]
+    ftype = _FIXED_WORDS[size] if real == _FIXED else _REALS[real][0]
     return RunnerOutputs(real, rec["u"].astype(ftype), rec["delay"].astype(np.uint32),
                          rec["row"].astype(np.uint32), rec["status"].astype(np.uint32),
                          None if state is None else rec["state"].copy())
@@ -459,9 +570,9 @@ def run_on_host(binary: Path | str, stimulus: bytes, *, timeout: float = 120.0) 
     return _run_runner([str(binary)], stimulus, timeout)
 
 
-def run_vectors(binary: Path | str, y, tau, new, r, *, u0: float = 0.0, y0: float = 0.0,
+def run_vectors(binary: Path | str, y, tau, new, r, *, u0: float = 0, y0: float = 0,
                 real: str = "float32", state: bool = False, emulator: str | None = QEMU_ARM,
-                timeout: float = 120.0) -> RunnerOutputs:
+                timeout: float = 120.0, word: int | None = None) -> RunnerOutputs:
     """Recorded input vectors in, the runner's outputs out, as numpy arrays.
 
     Parameters
@@ -469,8 +580,8 @@ def run_vectors(binary: Path | str, y, tau, new, r, *, u0: float = 0.0, y0: floa
     binary : path
         A runner from :func:`cross_build` (with ``emulator="qemu-arm"``)
         or :func:`host_build` (with ``emulator=None``).
-    y, tau, new, r, u0, y0, real, state
-        As :func:`encode_stimulus`.
+    y, tau, new, r, u0, y0, real, state, word
+        As :func:`encode_stimulus` (fixed point: counts).
 
     Returns
     -------
@@ -483,7 +594,7 @@ def run_vectors(binary: Path | str, y, tau, new, r, *, u0: float = 0.0, y0: floa
         When the runner fails or answers with a different real type or
         number of samples.
     """
-    stim = encode_stimulus(y, tau, new, r, u0=u0, y0=y0, real=real, state=state)
+    stim = encode_stimulus(y, tau, new, r, u0=u0, y0=y0, real=real, state=state, word=word)
     if emulator is None:
         out = run_on_host(binary, stim, timeout=timeout)
     else:
@@ -493,17 +604,21 @@ def run_vectors(binary: Path | str, y, tau, new, r, *, u0: float = 0.0, y0: floa
     return out
 
 
-def twin_outputs(twin, y, tau, new, r, *, u0: float = 0.0, y0: float = 0.0,
+def twin_outputs(twin, y, tau, new, r, *, u0: float = 0, y0: float = 0,
                  state: bool = False) -> RunnerOutputs:
     """Step the Python twin on the same vectors and return its outputs in the runner's form.
 
     Parameters
     ----------
-    twin : codegen.controllers.GpcController
+    twin : codegen.controllers.GpcController or codegen.fixed_law.FixedGpcController
         Reset here with ``(u0, y0)``, as the runner resets the C.
     y, tau, new, r, u0, y0, state
         As :func:`encode_stimulus`; y and r are rounded to the twin's type.
+        A fixed-point twin takes counts (y, r, u0, y0 integers within its
+        word) and answers counts.
     """
+    if getattr(twin, "fmt", None) is not None:
+        return _twin_outputs_fixed(twin, y, tau, new, r, u0, y0, state)
     ftype = twin.dtype
     real = "float32" if ftype is np.float32 else "float64"
     with np.errstate(over="ignore"):
@@ -537,6 +652,40 @@ def twin_outputs(twin, y, tau, new, r, *, u0: float = 0.0, y0: float = 0.0,
                     s["tau_sum"], s["tau_ring"] = w.total, w.ring
                     s["tau_pos"], s["tau_count"] = w.pos, w.count
     return RunnerOutputs(real, u, delay, row, status, st)
+
+
+def _twin_outputs_fixed(twin, y, tau, new, r, u0, y0, state: bool) -> RunnerOutputs:
+    """:func:`twin_outputs` of a fixed-point twin: counts in, counts out, in the runner's form."""
+    size = twin.fmt.word // 8
+    wtype = _FIXED_WORDS[size]
+    y, r = _counts("y", y, size).astype(wtype), _counts("r", r, size).astype(wtype)
+    tau = np.asarray(tau)
+    new = np.asarray(new).astype(bool)
+    n = len(y)
+    u = np.empty(n, dtype=wtype)
+    delay, row, status = (np.empty(n, dtype=np.uint32) for _ in range(3))
+    buf = twin.buffer
+    st = None
+    if state:
+        st = np.zeros(n, dtype=_state_dtype(_FIXED, twin.n_y, twin.n_du, twin.window.n if buf is None
+                                            else buf.delay + 1, buf is not None, size))
+    twin.reset(_count_arg("u0", u0, size), _count_arg("y0", y0, size))
+    for k in range(n):
+        u[k] = twin.step(int(y[k]), int(tau[k]), bool(new[k]), int(r[k]))
+        delay[k], row[k], status[k] = twin.active_delay, twin.row, twin.out_status
+        if st is not None:
+            w = twin.window
+            s = st[k]
+            s["yh"] = twin.yh
+            s["duh"] = twin.duh
+            s["u_prev"], s["r_prev"] = twin.u_prev, twin.r_prev
+            s["row"], s["status"], s["seen"] = twin.row, twin.status, twin.seen
+            if buf is not None:
+                s["yb"], s["yb_have"], s["yb_pos"] = buf.y, buf.have, buf.pos
+            else:
+                s["tau_sum"], s["tau_ring"] = w.total, w.ring
+                s["tau_pos"], s["tau_count"] = w.pos, w.count
+    return RunnerOutputs(_FIXED, u, delay, row, status, st)
 
 
 def _bits(a: np.ndarray) -> np.ndarray:

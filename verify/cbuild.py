@@ -25,6 +25,7 @@ import sys
 import sysconfig
 import tempfile
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 
@@ -37,6 +38,7 @@ __all__ = [
     "STRICT_FLAGS",
     "DEFAULT_BUILD_ROOT",
     "build_module",
+    "ExtraSource",
     "cdef_from_header",
     "find_prefixes",
 ]
@@ -63,6 +65,23 @@ _loaded: dict[Path, ModuleType] = {}
 
 class CBuildError(OSError):
     """The generated C could not be compiled, linked or loaded."""
+
+
+@dataclass(frozen=True)
+class ExtraSource:
+    """A verifier-side C file compiled into the module beside the generated C (e.g. a batch runner).
+
+    ``source`` is compiled with the generated sources' flags (``-I`` the C
+    folder, so it can include the generated headers), plus ``defines``;
+    ``cdef`` declares its public functions, for cffi and in the wrapper
+    source (so it must be valid C as well as cdef). ``name`` names its
+    object file and must be unique within one build.
+    """
+
+    name: str
+    source: Path
+    defines: tuple[str, ...] = ()
+    cdef: str = ""
 
 
 # --- cdef -----------------------------------------------------------------------
@@ -165,7 +184,7 @@ def _compiler_id(cc: str) -> str:
 
 def build_module(c_dir: Path | str, *, prefixes: list[str] | None = None,
                  build_root: Path | str = DEFAULT_BUILD_ROOT, cc: str | None = None,
-                 extra_flags: tuple[str, ...] = ()) -> ModuleType:
+                 extra_flags: tuple[str, ...] = (), extra_sources: Sequence[ExtraSource] = ()) -> ModuleType:
     """Compile the generated C in ``c_dir`` into an extension module and load it.
 
     The module lives in ``build_root/<sha256>/``, the hash taken over the
@@ -185,6 +204,10 @@ def build_module(c_dir: Path | str, *, prefixes: list[str] | None = None,
         C compiler (default ``$CC`` or ``cc``).
     extra_flags : tuple of str
         Appended to the flags for the generated sources (part of the key).
+    extra_sources : sequence of ExtraSource
+        Verifier-side C compiled and linked into the same module, its
+        ``cdef`` added to the generated headers' (part of the key when
+        given; without them the key, and so the cache, is what it was).
 
     Returns
     -------
@@ -221,7 +244,17 @@ def build_module(c_dir: Path | str, *, prefixes: list[str] | None = None,
         if f"{p}.h" not in headers:
             raise CBuildError(f"{c_dir / (p + '.h')}: missing public header")
         cdefs.append(cdef_from_header(headers[f"{p}.h"].decode("utf-8")))
-    cdef = "".join(cdefs)
+    extras = tuple(extra_sources)
+    names = [e.name for e in extras]
+    if len(set(names)) != len(names) or any(not re.fullmatch(r"[A-Za-z0-9_.-]+", n) for n in names):
+        raise CBuildError(f"extra sources need unique plain names (got {names})")
+    extra_text = {}
+    for e in extras:
+        try:
+            extra_text[e.name] = Path(e.source).read_bytes()
+        except OSError as exc:
+            raise CBuildError(f"cannot read {e.source}: {exc.strerror or exc}") from None
+    cdef = "".join(cdefs) + "".join(e.cdef for e in extras)
     flags = OPT_FLAGS + STRICT_FLAGS + tuple(extra_flags)
     ext = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
     key = {
@@ -233,17 +266,21 @@ def build_module(c_dir: Path | str, *, prefixes: list[str] | None = None,
         "cffi": cffi.__version__,
         "python": [sys.version, ext],
     }
+    if extras:
+        key["extra"] = [{"name": e.name, "sha256": hashlib.sha256(extra_text[e.name]).hexdigest(),
+                         "defines": list(e.defines), "cdef": e.cdef} for e in extras]
     digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
     module_name = f"_gpc_{digest[:16]}"
     final_dir = build_root / digest
     so_path = final_dir / f"{module_name}{ext}"
     if not so_path.is_file():
-        _compile(c_dir, prefixes, cdef, flags, cc, module_name, ext, build_root, final_dir)
+        _compile(c_dir, prefixes, cdef, flags, cc, module_name, ext, build_root, final_dir, extras)
     return _load(module_name, so_path)
 
 
 def _compile(c_dir: Path, prefixes: list[str], cdef: str, flags: tuple[str, ...], cc: str,
-             module_name: str, ext: str, build_root: Path, final_dir: Path) -> None:
+             module_name: str, ext: str, build_root: Path, final_dir: Path,
+             extras: tuple[ExtraSource, ...] = ()) -> None:
     build_root.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix=".tmp-", dir=build_root))
     try:
@@ -252,7 +289,8 @@ def _compile(c_dir: Path, prefixes: list[str], cdef: str, flags: tuple[str, ...]
             ffi.cdef(cdef)
         except cffi.CDefError as exc:
             raise CBuildError(f"cffi cannot parse the cdef taken from the headers: {exc}") from None
-        ffi.set_source(module_name, "".join(f'#include "{p}.h"\n' for p in prefixes))
+        ffi.set_source(module_name, "".join(f'#include "{p}.h"\n' for p in prefixes)
+                       + "".join(e.cdef for e in extras))
         wrapper = io.StringIO()
         with contextlib.redirect_stdout(io.StringIO()):
             ffi.emit_c_code(wrapper)
@@ -266,6 +304,12 @@ def _compile(c_dir: Path, prefixes: list[str], cdef: str, flags: tuple[str, ...]
                 run_tool([cc, *flags, "-fPIC", "-I", str(c_dir), "-c", str(c_dir / name), "-o", str(obj)],
                      f"compiling {c_dir / name}")
                 objects.append(str(obj))
+        for e in extras:
+            obj = work / f"extra-{e.name}.o"
+            src = Path(e.source).resolve()
+            run_tool([cc, *flags, *e.defines, "-fPIC", "-I", str(c_dir), "-c", str(src), "-o", str(obj)],
+                     f"compiling {src}")
+            objects.append(str(obj))
         wobj = work / f"{module_name}.o"
         run_tool([cc, "-O2", "-ffp-contract=off", "-fPIC", "-fno-strict-aliasing", "-I", include,
               "-I", str(c_dir), "-c", str(wrapper_c), "-o", str(wobj)], "compiling the cffi wrapper")

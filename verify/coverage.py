@@ -292,12 +292,41 @@ def directed_vectors(twin: GpcController, u0: float, y0: float, y_scale: float, 
     for k in range(4 * n):
         seq.append(((-top if (k // 3) % 2 == 0 else top), 0, k % 3 == 0, y0))
     out.append(("statuses", u0, y0, seq))
+    if fmt is not None:
+        out += _tie_vectors(twin, fmt, u_zero, n)
     # Resets the C must not take as given: a non-finite u0, then y0 (the operating point is used),
     # and u0 beyond either limit (clamped); the first step reports RESET_FALLBACK.
     for name, ru0, ry0 in (("reset_nan_u0", float("nan"), y0), ("reset_inf_y0", u0, float("inf")),
                            ("reset_above_u_max", float(hi) + max(1.0, abs(float(hi))), y0),
                            ("reset_below_u_min", float(lo) - max(1.0, abs(float(lo))), y0)):
         out.append((name, ru0, ry0, [(y0, 1, True, y0)] * 3))
+    return out
+
+
+def _tie_vectors(twin, fmt, u_start: float, n: int) -> list[tuple[str, float, float, list[tuple]]]:
+    """Fixed point, nearest-even: steps whose sum is an exact tie of the rescale, with q even and odd.
+
+    From rest at y = r = 0 the first sum is T_q·r_q alone; with T_q = 2^a·t (t odd) and
+    r_q = k·2^(SHIFT−1−a), k odd, it is t·k·2^(SHIFT−1): a tie, with q = (t·k − 1)/2, whose
+    parity k = 1 and k = 3 split. Random signals reach a tie once in 2^SHIFT samples.
+    """
+    if fmt.rounding != "nearest-even" or fmt.shift == 0:
+        return []
+    t_q = int(twin.T[0])
+    if t_q == 0:
+        return []
+    a = (t_q & -t_q).bit_length() - 1
+    if fmt.shift - 1 - a < 0:
+        return []
+    pattern = _row_prefix(twin, 0)
+    out = []
+    for k in (1, 3, -1, -3):
+        r_q = k << (fmt.shift - 1 - a)
+        if not fmt.r_min <= r_q <= fmt.r_max:
+            continue
+        seq = [(0.0, pattern[i], True, 0.0) for i in range(n)]
+        seq.append((0.0, pattern[0], True, r_q * fmt.y.lsb))
+        out.append((f"rescale_tie_{k:+d}", u_start, 0.0, seq))
     return out
 
 

@@ -60,7 +60,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .arm import (RUNNER_SOURCE, RunnerError, RunnerOutputs, ToolNotFoundError, _check_args, _is_buffered,
+from .arm import (RUNNER_SOURCE, _value_size, RunnerError, RunnerOutputs, ToolNotFoundError, _check_args, _is_buffered,
                   _run_runner, encode_stimulus, first_mismatch)
 from .cbuild import STRICT_FLAGS, CBuildError, run_tool
 
@@ -345,10 +345,12 @@ class StructuralReport:
 def from_sequence(name: str, u0: float, y0: float, seq: Iterable[Sequence]) -> tuple:
     """A vector ``(name, u0, y0, y, tau, new, r)`` from the suite's form ``(name, u0, y0, [(y, tau, new, r), ...])``."""
     rows = list(seq)
-    y = np.array([float(x[0]) for x in rows], dtype=np.float64)
+    counts = bool(rows) and all(isinstance(x[0], int) and isinstance(x[3], int) for x in rows)  # fixed point
+    conv, dt = (int, np.int64) if counts else (float, np.float64)
+    y = np.array([conv(x[0]) for x in rows], dtype=dt)
     tau = np.array([int(x[1]) for x in rows], dtype=np.int64)
     new = np.array([bool(x[2]) for x in rows], dtype=bool)
-    r = np.array([float(x[3]) for x in rows], dtype=np.float64)
+    r = np.array([conv(x[3]) for x in rows], dtype=dt)
     return (name, u0, y0, y, tau, new, r)
 
 
@@ -366,7 +368,8 @@ def _stimuli(vectors, real: str, u0: float, y0: float) -> list[tuple[str, bytes,
         vy0 = y0 if vy0 is None else vy0
         y = np.asarray(y)
         out.append((str(name), encode_stimulus(y, np.asarray(tau), np.asarray(new), np.asarray(r),
-                                               u0=float(vu0), y0=float(vy0), real=real), len(y)))
+                                               u0=vu0 if real == "fixed" else float(vu0),
+                                               y0=vy0 if real == "fixed" else float(vy0), real=real), len(y)))
     return out
 
 
@@ -404,7 +407,7 @@ def _build(cc_path: str, cc_id: str, flags: tuple[str, ...], instrumented_link: 
            prefix: str, real: str, work_dir: Path, tag: str) -> Path:
     """Compile runner + generated C, one object per source, in a content-addressed folder; the folder."""
     files = [c_dir / f"{prefix}{s}" for s in (".h", ".c", "_tables.h", "_tables.c")]
-    real_size = 4 if real == "float32" else 8
+    real_size = _value_size(c_dir, prefix) if real == "fixed" else 4 if real == "float32" else 8
     defines = (f"-DGPC_PREFIX={prefix}", f'-DGPC_HEADER="{prefix}.h"', f"-DGPC_REAL_SIZE={real_size}",
                f"-DGPC_BUFFERED={int(_is_buffered(c_dir, prefix))}")
     # The objects record the sources' absolute paths (gcov notes, LLVM coverage mapping): part of the key.

@@ -615,10 +615,18 @@ def _structural(c_dir: Path, v: CVariant, cfg: Config, runs: dict, seqs: list, b
     from . import structural as st
     from .arm import ToolNotFoundError
 
-    vecs = [(name, cfg.model.u0, cfg.model.y0, r.y_in, r.tau, r.new, r.r_in) for name, r in runs.items()]
+    u0, y0 = cfg.model.u0, cfg.model.y0
+    if v.numeric_type == "fixed":  # the runner takes counts: the sensor model converts the directed vectors
+        from .numeric import codec_of
+
+        codec = codec_of(make_twin(cfg, v.method, "fixed"))
+        seqs = [(name, codec.u_arg(a), codec.y_arg(b), [(codec.signal(y), tau, new, codec.signal(r))
+                                                          for y, tau, new, r in seq]) for name, a, b, seq in seqs]
+        u0, y0 = codec.u_arg(u0), codec.y_arg(y0)
+    vecs = [(name, u0, y0, r.y_in, r.tau, r.new, r.r_in) for name, r in runs.items()]
     vecs += [st.from_sequence(name, a, b, seq) for name, a, b, seq in seqs]
     try:
-        rep = st.structural_coverage(c_dir, v.prefix, v.numeric_type, vecs, u0=cfg.model.u0, y0=cfg.model.y0,
+        rep = st.structural_coverage(c_dir, v.prefix, v.numeric_type, vecs, u0=u0, y0=y0,
                                      work_dir=Path(build_root).parent / "structural")
     except ToolNotFoundError as exc:
         if arm_mode == "require" or os.environ.get("CI") == "true":

@@ -24,21 +24,58 @@ typedef uint64_t clutch_gpc_uacc_t;
 
 /* --- arithmetic: exact products and sums in the accumulator, one rounding back to the voltage --- */
 
+#if defined(__thumb__) && !defined(__thumb2__)
+/** The exact product of a coefficient and a signal (both words; the accumulator holds twice their width),
+ *  for Thumb-1 (Cortex-M0/M0+/M1/M23: no 32 x 32 -> 64 multiply; the compiler would call a general
+ *  64 x 64-bit library multiply). The same value as the product in the accumulator type, in 32-bit
+ *  unsigned operations only: the low word is one multiply; the high word of the unsigned product is
+ *  put together from four 16 x 16-bit partial products (no partial sum exceeds 2^32 - 1), then made the
+ *  signed product's by subtracting b if a < 0 and a if b < 0 (mod 2^32); a zero operand (padding of
+ *  the table rows, a zero increment) gives 0 at once. Out of line: the calls are cheaper than 17 inline
+ *  copies on eight low registers. The conversion back to the signed type avoids the
+ *  implementation-defined conversion of an unsigned value above its maximum. */
+static clutch_gpc_acc_t clutch_gpc_mul(clutch_gpc_real_t a, clutch_gpc_real_t b)
+{
+    clutch_gpc_acc_t prod = 0;
+    if ((a != 0) && (b != 0)) {
+        const uint32_t ua = (uint32_t)a;
+        const uint32_t ub = (uint32_t)b;
+        const uint32_t a0 = ua & 0xffffu;
+        const uint32_t a1 = ua >> 16;
+        const uint32_t b0 = ub & 0xffffu;
+        const uint32_t b1 = ub >> 16;
+        const uint32_t t = (a1 * b0) + ((a0 * b0) >> 16);
+        const uint32_t w = (a0 * b1) + (t & 0xffffu);
+        uint32_t hi = (a1 * b1) + (t >> 16) + (w >> 16);
+        clutch_gpc_uacc_t p;
+        hi -= (0u - (ua >> 31)) & ub;
+        hi -= (0u - (ub >> 31)) & ua;
+        p = ((clutch_gpc_uacc_t)hi << 32) | (clutch_gpc_uacc_t)(ua * ub);
+        prod = (p > (clutch_gpc_uacc_t)INT64_MAX) ? (-(clutch_gpc_acc_t)(~p) - 1) : (clutch_gpc_acc_t)p;
+    }
+    return prod;
+}
+#else
 /** The exact product of a coefficient and a signal (both words; the accumulator holds twice their width). */
 static inline clutch_gpc_acc_t clutch_gpc_mul(clutch_gpc_real_t a, clutch_gpc_real_t b)
 {
     return (clutch_gpc_acc_t)a * (clutch_gpc_acc_t)b;
 }
+#endif
 
 /** acc / 2^ACC_SHIFT rounded nearest-even, on the magnitude: no right shift of a negative value
- *  (implementation-defined in C99), and 0 - (unsigned)v is defined for every v. */
+ *  (implementation-defined in C99). v is the accumulator, |v| <= 1630466935145191171 < 2^63
+ *  (codegen.fixed): its negation cannot overflow, and no unsigned operation wraps. */
 static inline clutch_gpc_acc_t clutch_gpc_rescale(clutch_gpc_acc_t v)
 {
-    const clutch_gpc_uacc_t mag = (v < 0) ? ((clutch_gpc_uacc_t)0u - (clutch_gpc_uacc_t)v) : (clutch_gpc_uacc_t)v;
-    const clutch_gpc_uacc_t rem = mag & UINT64_C(0x7ffffff);
+    const clutch_gpc_acc_t abs_v = (v < 0) ? -v : v;
+    const clutch_gpc_uacc_t mag = (clutch_gpc_uacc_t)abs_v;
+    /* One count of u in the accumulator. */
+    const clutch_gpc_uacc_t unit = (clutch_gpc_uacc_t)1u << CLUTCH_GPC_ACC_SHIFT;
+    const clutch_gpc_uacc_t rem = mag & (unit - 1u);
     clutch_gpc_uacc_t q = mag >> CLUTCH_GPC_ACC_SHIFT;
     /* Ties to even; symmetric, so the magnitude's rounding is the value's. */
-    if ((rem > UINT64_C(0x4000000)) || ((rem == UINT64_C(0x4000000)) && ((q & 1u) != 0u))) {
+    if ((rem > (unit >> 1u)) || ((rem == (unit >> 1u)) && ((q & 1u) != 0u))) {
         q += 1u;
     }
     /* q <= 2^(A-1-ACC_SHIFT): it converts back exactly. */
@@ -228,7 +265,7 @@ void clutch_gpc_step(clutch_gpc_instance_t *inst, const clutch_gpc_in_t *in, clu
     inst->duh[3] = inst->duh[2];
     inst->duh[2] = inst->duh[1];
     inst->duh[1] = inst->duh[0];
-    inst->duh[0] = (clutch_gpc_real_t)(u - inst->u_prev);
+    inst->duh[0] = (clutch_gpc_real_t)((clutch_gpc_acc_t)u - (clutch_gpc_acc_t)inst->u_prev);
     inst->u_prev = u;
     inst->r_prev = r;
     inst->status = status;

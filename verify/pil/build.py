@@ -39,7 +39,7 @@ from pathlib import Path
 
 from ..arm import find_tool as _find_tool
 from ..arm import (RUNNER_SOURCE, _CI_EDGE, _SU_LINE, RunnerError, SectionSizes, StepFigures, ToolNotFoundError, _check_args,
-                   _is_buffered, _parse_size_a, _tool_id)
+                   _is_buffered, _parse_size_a, _tool_id, _value_size)
 from ..cbuild import OPT_FLAGS, STRICT_FLAGS, build_output, run_tool
 from .targets import Target, get_target
 
@@ -89,8 +89,6 @@ TOOL_PACKAGES = {
     HOST_CC: "gcc",
     "cc": "gcc",
 }
-
-_REAL_SIZE = {"float32": 4, "float64": 8}
 
 
 def find_tool(name: str) -> str:
@@ -200,8 +198,9 @@ def build_pil(c_dir: Path | str, prefix: str, target: Target | str, real: str | 
         The generated C's prefix.
     target : Target or str
         A target of :data:`verify.pil.targets.TARGETS` (name or QEMU machine).
-    real : {"float32", "float64"}, optional
-        Checked against the header (default: the header's).
+    real : {"float32", "float64", "fixed"}, optional
+        Checked against the header (default: the header's). A fixed-point
+        build's values are counts (:mod:`verify.arm`).
     work_dir : path
         Where the build folder goes (default ``./build/pil``); reused when
         its content hash matches.
@@ -228,7 +227,7 @@ def build_pil(c_dir: Path | str, prefix: str, target: Target | str, real: str | 
     cc = find_tool(BARE_CC)
     nm, objdump, size = find_tool(BARE_NM), find_tool(BARE_OBJDUMP), find_tool(BARE_SIZE)
     flags = (*target.cpu_flags, *PIL_OPT_FLAGS, *SPECS, *STRICT_FLAGS, *extra_flags)
-    defines = (f"-DGPC_PREFIX={prefix}", f'-DGPC_HEADER="{prefix}.h"', f"-DGPC_REAL_SIZE={_REAL_SIZE[real]}",
+    defines = (f"-DGPC_PREFIX={prefix}", f'-DGPC_HEADER="{prefix}.h"', f"-DGPC_REAL_SIZE={_value_size(c_dir, prefix)}",
                f"-DGPC_BUFFERED={int(_is_buffered(c_dir, prefix))}")
     compiler = _tool_id(cc)
     key = {

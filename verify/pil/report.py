@@ -117,7 +117,7 @@ class PilReport:
 
 def pil_report(c_dir: Path | str, prefix: str, numeric_type: str, targets: Sequence[str | Target] = DEFAULT_TARGETS,
                *, vectors: Mapping[str, np.ndarray], twin=None, expected: RunnerOutputs | None = None,
-               u0: float = 0.0, y0: float = 0.0, count: bool = True, work_dir: Path | str = DEFAULT_WORK_DIR,
+               u0: float = 0, y0: float = 0, count: bool = True, work_dir: Path | str = DEFAULT_WORK_DIR,
                timeout: float = DEFAULT_TIMEOUT) -> PilReport:
     """Run the generated C of ``prefix`` on each target under QEMU and compare it with the twin bit for bit.
 
@@ -127,19 +127,21 @@ def pil_report(c_dir: Path | str, prefix: str, numeric_type: str, targets: Seque
         Folder of the generated C (checked to declare ``numeric_type``).
     prefix : str
         Its prefix.
-    numeric_type : {"float32", "float64"}
+    numeric_type : {"float32", "float64", "fixed"}
         The real type of the C.
     targets : sequence
         Target names (default: all four, :data:`verify.pil.targets.DEFAULT_TARGETS`).
     vectors : mapping
-        ``{"y": ..., "tau": ..., "new": ..., "r": ...}``, one entry per sample.
-    twin : codegen.controllers.GpcController, optional
+        ``{"y": ..., "tau": ..., "new": ..., "r": ...}``, one entry per sample
+        (fixed point: y and r in counts, as recorded by a SIL run).
+    twin : codegen.controllers.GpcController or codegen.fixed_law.FixedGpcController, optional
         The reference, stepped here on the vectors (reset to ``(u0, y0)``).
     expected : RunnerOutputs, optional
         Or the reference's outputs and states already computed (e.g. recorded
         in a SIL run); one of ``twin`` and ``expected`` is required.
-    u0, y0 : float
-        The reset before the first sample.
+    u0, y0 : float, or int counts for fixed point
+        The reset before the first sample (fixed point:
+        ``verify.numeric.codec_of(twin).u_arg(u0)`` and ``.y_arg(y0)``).
     count : bool
         Count instructions per step (needs the host compiler for the plugin).
     work_dir : path
@@ -167,7 +169,9 @@ def pil_report(c_dir: Path | str, prefix: str, numeric_type: str, targets: Seque
         expected = twin_outputs(twin, y, tau, new, r, u0=u0, y0=y0, state=True)
     if expected.real != numeric_type:
         raise ValueError(f"the reference is {expected.real}, not {numeric_type}")
-    stim = encode_stimulus(y, tau, new, r, u0=u0, y0=y0, real=numeric_type, state=expected.state is not None)
+    word = 8 * expected.u.dtype.itemsize if numeric_type == "fixed" else None
+    stim = encode_stimulus(y, tau, new, r, u0=u0, y0=y0, real=numeric_type, state=expected.state is not None,
+                           word=word)
     inputs = {"y": y, "tau": tau, "new": new, "r": r}
     rows = []
     for t in map(get_target, targets):

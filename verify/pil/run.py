@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..arm import RunnerError, RunnerOutputs, decode_outputs, encode_stimulus
+from ..arm import RunnerError, RunnerOutputs, _value_size, decode_outputs, encode_stimulus
 from .build import DEFAULT_WORK_DIR, QEMU_SYSTEM_ARM, PilBuild, build_pil, build_plugin, find_tool
 from .targets import Target
 
@@ -173,8 +173,8 @@ def run_image(build: PilBuild, stimulus: bytes, *, count: bool = False, plugin: 
     return PilRun(build, outputs, counts, stack, full, seconds)
 
 
-def run_pil_measured(c_dir: Path | str, prefix: str, target: Target | str, y, tau, new, r, *, u0: float = 0.0,
-                     y0: float = 0.0, state: bool = True, real: str | None = None, count: bool = True,
+def run_pil_measured(c_dir: Path | str, prefix: str, target: Target | str, y, tau, new, r, *, u0: float = 0,
+                     y0: float = 0, state: bool = True, real: str | None = None, count: bool = True,
                      work_dir: Path | str = DEFAULT_WORK_DIR, timeout: float = DEFAULT_TIMEOUT,
                      extra_flags: Sequence[str] = ()) -> PilRun:
     """Build (cached) and run the generated C on a Cortex-M target; outputs, instructions per step and stack.
@@ -186,7 +186,8 @@ def run_pil_measured(c_dir: Path | str, prefix: str, target: Target | str, y, ta
     PilRun
     """
     b = build_pil(c_dir, prefix, target, real, work_dir, extra_flags=extra_flags)
-    stim = encode_stimulus(y, tau, new, r, u0=u0, y0=y0, real=b.real, state=state)
+    word = 8 * _value_size(c_dir, prefix) if b.real == "fixed" else None
+    stim = encode_stimulus(y, tau, new, r, u0=u0, y0=y0, real=b.real, state=state, word=word)
     run = run_image(b, stim, count=count, timeout=timeout, work_dir=work_dir)
     n = len(np.asarray(y))
     if run.outputs.real != b.real or len(run.outputs) != n:
@@ -194,8 +195,8 @@ def run_pil_measured(c_dir: Path | str, prefix: str, target: Target | str, y, ta
     return run
 
 
-def run_pil(c_dir: Path | str, prefix: str, target: Target | str, y, tau, new, r, *, u0: float = 0.0,
-            y0: float = 0.0, state: bool = True, real: str | None = None, work_dir: Path | str = DEFAULT_WORK_DIR,
+def run_pil(c_dir: Path | str, prefix: str, target: Target | str, y, tau, new, r, *, u0: float = 0,
+            y0: float = 0, state: bool = True, real: str | None = None, work_dir: Path | str = DEFAULT_WORK_DIR,
             timeout: float = DEFAULT_TIMEOUT, extra_flags: Sequence[str] = ()) -> RunnerOutputs:
     """Recorded input vectors in, the bare-metal runner's outputs out: the generated C on a Cortex-M under QEMU.
 
@@ -209,8 +210,9 @@ def run_pil(c_dir: Path | str, prefix: str, target: Target | str, y, tau, new, r
         ``"cortex-m4f"``, ``"cortex-m7"``, ``"cortex-m3"``, ``"cortex-m0"``
         (or the QEMU machine name), see :data:`verify.pil.targets.TARGETS`.
     y, tau, new, r, u0, y0, state
-        As :func:`verify.arm.encode_stimulus`.
-    real : {"float32", "float64"}, optional
+        As :func:`verify.arm.encode_stimulus` (fixed point: counts, the
+        word taken from the header).
+    real : {"float32", "float64", "fixed"}, optional
         Checked against the header (default: the header's).
     work_dir : path
         Build cache (default ``./build/pil``).

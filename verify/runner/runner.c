@@ -5,17 +5,23 @@
  *
  * Built by verify/arm.py with
  *   -DGPC_PREFIX=<prefix> -DGPC_HEADER="<prefix>.h" -DGPC_REAL_SIZE=<4|8>
- * so the same source serves every prefix and both real types; GPC_REAL_SIZE
- * is checked against the generated <prefix>_real_t at compile time.
+ * so the same source serves every prefix and every value type; GPC_REAL_SIZE
+ * is checked against the generated <prefix>_real_t at compile time. A
+ * fixed-point build (<prefix>_real_t an integer type: int32_t or int16_t
+ * counts, R = 4 or 2) is recognised from that type itself, so no macro can
+ * claim otherwise; its values are copied as they are, like the reals.
  *
  * Usage: runner [IN [OUT]]   ("-" or absent: standard input / output)
  *
  * All integers and reals are little-endian; reals are raw IEEE-754 bits of
- * R = GPC_REAL_SIZE bytes. No padding anywhere.
+ * R = GPC_REAL_SIZE bytes (fixed point: two's-complement counts of R bytes).
+ * No padding anywhere.
  *
  * Stimulus:
  *   header  16 bytes: "GPCI", u16 version (1), u16 R, u32 flags (bit 0: write
- *           the instance state after every step), u32 reserved (0)
+ *           the instance state after every step; bit 2: the values are
+ *           fixed-point counts, required by a fixed-point build and refused
+ *           by a floating-point one), u32 reserved (0)
  *   records 4 + 2 R bytes each, until end of file:
  *           u8 kind (0 = step, 1 = reset), u8 new_measurement (0/1), u16 tau,
  *           real a, real b   (step: a = y, b = r; reset: a = u0, b = y0)
@@ -34,6 +40,7 @@
  *   flags, WINDOW is then N_BUF and the state reads
  *           real yh[N_Y], real duh[N_DU], real u_prev, real r_prev,
  *           real yb[N_BUF], u32 row, u32 status, u8 yb_have[N_BUF], u16 yb_pos, u8 seen
+ *   A fixed-point build sets bit 2 of the response flags (reals are then counts).
  *
  * Exit status: 0 on success, 2 on a malformed stimulus, 3 on an I/O error.
  */
@@ -71,8 +78,13 @@ typedef GPC_NAME(_out_t) output_t;
 /* A negative array size stops the build when the real type is not the one asked for. */
 typedef char runner_real_size_matches[(sizeof(real_t) == (size_t)(GPC_REAL_SIZE)) ? 1 : -1];
 
+/* 1 when real_t is an integer type (fixed point): 0.75 and 0.25 convert to the same integer, 0, and
+ * stay apart as floats. An integer constant expression: nothing of it is left in the code. */
+#define RUNNER_FIXED (((real_t)0.75) <= ((real_t)0.25))
+
 #define RUNNER_VERSION 1u
 #define RUNNER_FLAG_STATE 1u
+#define RUNNER_FLAG_FIXED 4u
 #define KIND_STEP 0u
 #define KIND_RESET 1u
 #define IN_HEADER_SIZE 16u
@@ -173,6 +185,7 @@ static int run(FILE *in, FILE *out)
     unsigned char head[IN_HEADER_SIZE];
     unsigned char rec[IN_RECORD_SIZE];
     uint32_t flags;
+    const uint32_t fixed_flag = RUNNER_FIXED ? RUNNER_FLAG_FIXED : 0u;
     size_t got;
     size_t pos = 0u;
 
@@ -189,8 +202,11 @@ static int run(FILE *in, FILE *out)
         return fail(2, "stimulus real size differs from the build's real type");
     }
     flags = get_u32(head + 8);
-    if ((flags & ~RUNNER_FLAG_STATE) != 0u) {
+    if ((flags & ~(RUNNER_FLAG_STATE | fixed_flag)) != 0u) {
         return fail(2, "unknown stimulus flags");
+    }
+    if ((flags & RUNNER_FLAG_FIXED) != fixed_flag) {
+        return fail(2, "stimulus is not in fixed-point counts, the build is fixed point");
     }
 
     memcpy(obuf, "GPCO", 4u);
