@@ -20,7 +20,11 @@ measured high-water mark with callees) and the run-time helpers it calls;
 then the ratios (the issue's target: float32 soft / fixed >= 10 on the M0),
 and, unless ``--no-profile``, where the fixed-point step's instructions go on
 the Cortex-M0: a single-step QEMU trace of a few steps, attributed to the
-functions of the image (the step's own code, ``__aeabi_lmul``, ...).
+functions of the image (the step's own code, the product helper,
+``__aeabi_uidiv``, ...). One more M0 row builds the fixed-point C with
+``-U__thumb__``, which compiles out the Thumb-1 branch of the product helper
+(``templates/gpc_fixed.c.j2``): the plain product, a call of libgcc's
+``__aeabi_lmul`` per term, as the helper was before.
 """
 
 from __future__ import annotations
@@ -56,6 +60,9 @@ DEFAULT_CONFIG = ROOT / "configs" / "dq250.toml"
 SCENARIO = "prbs"
 RUNS = (("cortex-m0", "fixed"), ("cortex-m0", "float32"), ("cortex-m3", "fixed"), ("cortex-m3", "float32"),
         ("cortex-m4f", "float32"), ("cortex-m4f", "fixed"))
+# For comparison: the fixed-point C on the M0 with the product helper's Thumb-1 branch compiled out
+# (-U__thumb__: the plain product in the accumulator type, i.e. a call of libgcc's __aeabi_lmul).
+PLAIN_PRODUCT = ("cortex-m0", "fixed", ("-U__thumb__",))
 PROFILE_STEPS = 20
 
 
@@ -86,12 +93,19 @@ def _record(cfg, method: str, numeric_type: str, c_dir: Path, build_root: Path, 
 def _functions(elf: Path) -> tuple[list[int], list[tuple[int, int, str]]]:
     nm = pbuild.find_tool(pbuild.BARE_NM)
     out = subprocess.run([nm, "-S", "--defined-only", str(elf)], capture_output=True, text=True, check=True).stdout
-    funcs = []
+    by_addr: dict[int, tuple[int, int, str]] = {}
     for line in out.splitlines():
         parts = line.split()
-        if len(parts) == 4 and parts[2] in "tTwW":
-            funcs.append((int(parts[0], 16) & ~1, int(parts[1], 16), parts[3]))
-    funcs.sort()
+        if len(parts) in (3, 4) and parts[-2] in "tTwW":  # a symbol without a size has three fields
+            addr, name = int(parts[0], 16) & ~1, parts[-1]
+            size = int(parts[1], 16) if len(parts) == 4 else 0
+            old = by_addr.get(addr)
+            # Aliases (__muldi3 = __aeabi_lmul, __udivsi3 = __aeabi_uidiv): name the EABI one, keep the size.
+            if old is None or (name.startswith("__aeabi") and not old[2].startswith("__aeabi")):
+                by_addr[addr] = (addr, max(size, old[1] if old else 0), name)
+            else:
+                by_addr[addr] = (addr, max(size, old[1]), old[2])
+    funcs = sorted(by_addr.values())
     return [f[0] for f in funcs], funcs
 
 
@@ -154,6 +168,11 @@ def main(argv: list[str] | None = None) -> int:
             r = pil.run_pil_measured(dirs[nt], prefix, target, **vectors, **reset, real=nt, work_dir=work)
             msg = arm.first_mismatch(r.outputs, want, names=(target, "twin"))
             rows[target, nt] = (r, msg)
+        target, nt, flags = PLAIN_PRODUCT
+        _, vectors, reset, want = rec[nt]
+        plain = pil.run_pil_measured(dirs[nt], prefix, target, **vectors, **reset, real=nt, work_dir=work,
+                                     extra_flags=flags)
+        plain_msg = arm.first_mismatch(plain.outputs, want, names=(target, "twin"))
         print()
         print(f"Instructions per step of {prefix} ({method}, {Path(ns.config).name}; arm-none-eabi-gcc "
               f"{' '.join(pbuild.PIL_OPT_FLAGS)}; qemu-system-arm TCG plugin: instructions, not cycles)")
@@ -169,6 +188,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"| {target} | {b.target.fpu} | {label} | {'bit-exact' if msg is None else 'MISMATCH'} | "
                   f"{avg:.1f} | {hi} | {s.text} | {s.rodata} | {b.step_stack} / {r.step_stack_measured} | "
                   f"{_helpers(b)} |")
+        b, (_, avg, hi), s = plain.build, plain.instruction_stats, plain.build.controller
+        print(f"| {PLAIN_PRODUCT[0]} | {b.target.fpu} | fixed, plain product ({' '.join(PLAIN_PRODUCT[2])}) | "
+              f"{'bit-exact' if plain_msg is None else 'MISMATCH'} | {avg:.1f} | {hi} | {s.text} | {s.rodata} | "
+              f"{b.step_stack} / {plain.step_stack_measured} | {_helpers(b)} |")
         print()
 
         def mean(t, nt):
@@ -177,13 +200,16 @@ def main(argv: list[str] | None = None) -> int:
         def peak(t, nt):
             return rows[t, nt][0].instruction_stats[2]
 
+        print(f"cortex-m0 fixed: Thumb-1 product helper / plain product = "
+              f"{mean('cortex-m0', 'fixed') / plain.instruction_stats[1]:.2f} (mean), "
+              f"{peak('cortex-m0', 'fixed') / plain.instruction_stats[2]:.2f} (max)")
         for t in ("cortex-m0", "cortex-m3"):
             print(f"{t}: float32 soft / fixed = {mean(t, 'float32') / mean(t, 'fixed'):.2f} (mean), "
                   f"{peak(t, 'float32') / peak(t, 'fixed'):.2f} (max)")
         print(f"cortex-m0 fixed / cortex-m4f float32 = {mean('cortex-m0', 'fixed') / mean('cortex-m4f', 'float32'):.2f}"
               f" (mean); issue target on the M0: float32 soft / fixed >= 10 "
               f"({'met' if mean('cortex-m0', 'float32') >= 10 * mean('cortex-m0', 'fixed') else 'missed'})")
-        for (target, nt), (_, msg) in rows.items():
+        for (target, nt), (_, msg) in [*rows.items(), ((PLAIN_PRODUCT[0], "fixed, plain product"), (None, plain_msg))]:
             if msg is not None:
                 print(f"{target} {nt}: {msg}")
         if not ns.no_profile:

@@ -61,7 +61,8 @@ FLOAT_HELPER = re.compile(r"""
   | __aeabi_[a-z0-9]+2[fd]           # __aeabi_i2f, __aeabi_ui2d, __aeabi_l2f, __aeabi_ul2d
   | __aeabi_c[fd]r?cmp[a-z0-9]*      # __aeabi_cfcmple, __aeabi_cdrcmple
   | __aeabi_h2f[a-z0-9]* | __aeabi_f2h[a-z0-9]* | __gnu_[fh]2[fh][a-z0-9_]*   # half precision
-  | __[a-z]*?(?:sf|df|tf|xf|hf|bf)(?:[0-9]|[sdt]i|[sdtxhb]f)?   # libgcc: __addsf3, __floatsidf, __fixsfsi, __extendsfdf2
+  # libgcc's generic names: __addsf3, __floatsidf, __fixsfsi, __extendsfdf2, __eqdf2 (never __muldi3, __udivsi3)
+  | __[a-z]*?(?:sf|df|tf|xf|hf|bf)(?:[0-9]|[sdt]i|[sdtxhb]f)?
 """, re.X)
 
 # FPU instructions by objdump file format (matched against each mnemonic, prefixes included).

@@ -327,10 +327,11 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
         runs, new_golden = _take_host_checks(vr, out, scenarios)
         if traces:
             vr.traces = runs
+        reset_args = _reset_args(cfg, v) if arm_on else (u0, y0)
         for res in vr.scenarios:
             run = runs.get(res.scenario)
             if run is not None and arm_on:
-                res.arm, res.arm_ok = _arm_check(arm_bin, arm_fail, run, v, u0, y0)
+                res.arm, res.arm_ok = _arm_check(arm_bin, arm_fail, run, v, *reset_args)
             if progress:
                 if run is not None:
                     progress(f"{v.prefix} {res.scenario}: {run.n} samples, bit-exact, {res.checked_on}")
@@ -654,9 +655,10 @@ def _pil(c_dir: Path, v: CVariant, cfg: Config, runs: dict, arm_mode: str, targe
     run = runs[name]
     k = min(_PIL_SAMPLES, run.n)
     vectors = {"y": run.y_in[:k], "tau": run.tau[:k], "new": run.new[:k], "r": run.r_in[:k]}
+    ru0, ry0 = _reset_args(cfg, v)
     try:
         rep = pil.pil_report(c_dir, v.prefix, v.numeric_type, targets or pil.DEFAULT_TARGETS, vectors=vectors,
-                             twin=make_twin(cfg, v.method, v.numeric_type), u0=cfg.model.u0, y0=cfg.model.y0)
+                             twin=make_twin(cfg, v.method, v.numeric_type), u0=ru0, y0=ry0)
     except ToolNotFoundError as exc:
         import os
 
@@ -666,12 +668,23 @@ def _pil(c_dir: Path, v: CVariant, cfg: Config, runs: dict, arm_mode: str, targe
     return rep, f"scenario {name}, {k} samples"
 
 
+def _reset_args(cfg: Config, v: CVariant) -> tuple:
+    """The SIL loop's reset as the C takes it: the config's u0, y0, or their counts for a fixed-point variant."""
+    u0, y0 = cfg.model.u0, cfg.model.y0
+    if v.numeric_type != "fixed":
+        return u0, y0
+    from .numeric import codec_of
+
+    codec = codec_of(make_twin(cfg, v.method, "fixed"))
+    return codec.u_arg(u0), codec.y_arg(y0)
+
+
 def _object_rules(c_dir: Path, v: CVariant, arm_mode: str) -> tuple[list, list[str]]:
     """verify.objects on the host, and on the Cortex-M4F when ARM checks are on (required: must run)."""
     from . import objects
 
     reports, notes = [], []
-    for target in ("host", "cortex-m4f"):
+    for target in ("host", "cortex-m4f") + (("cortex-m0plus",) if v.numeric_type == "fixed" else ()):
         if target != "host" and arm_mode == "off":
             notes.append(f"{target}: off (--arm off)")
             continue

@@ -9,6 +9,9 @@ The responses decode into :class:`verify.arm.RunnerOutputs`, compared with
 target also: the controller objects' sections, the step's stack (its own
 frame from ``-fstack-usage`` and the measured high-water mark) and the
 instructions per step, counted by a small TCG plugin (``insn_count.c``).
+A fixed-point variant runs the same way, on counts (see :mod:`verify.arm`):
+its y, r, u0 and y0 are integers of its formats, its twin
+:class:`codegen.fixed_law.FixedGpcController`.
 
 Modules: :mod:`.targets` (the target table), :mod:`.build` (images, plugin,
 cache), :mod:`.run` (QEMU runs), :mod:`.report` (:func:`pil_report`).
