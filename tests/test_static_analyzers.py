@@ -37,7 +37,7 @@ def test_clang_tidy_is_clean_on_every_variant(folders):
     for name, d in folders.items():
         r = run_clang_tidy(d, jobs=2)
         print(name, r.summary())
-        assert r.tool == "clang-tidy" and "version 19" in r.version and len(r.files) == 8
+        assert r.tool == "clang-tidy" and "version 19" in r.version and len(r.files) == 10  # and the fixed-point one
         assert any(f.startswith("--checks=-*,clang-diagnostic-*,bugprone-*,cert-*,clang-analyzer-*,readability-*")
                    for f in r.flags)
         assert not r.findings and r.passed, _report(r)
@@ -48,7 +48,7 @@ def test_gcc_analyzer_is_clean_on_every_variant(folders):
     for name, d in folders.items():
         r = run_gcc_analyzer(d, jobs=2)
         print(name, r.summary())
-        assert r.tool == "gcc-fanalyzer" and r.version.startswith("gcc") and len(r.files) == 8
+        assert r.tool == "gcc-fanalyzer" and r.version.startswith("gcc") and len(r.files) == 10
         assert r.flags[:2] == GCC_OPT_LEVELS and "-fanalyzer" in r.flags and "-std=c99" in r.flags
         assert not r.findings and r.passed, _report(r)
 

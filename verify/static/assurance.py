@@ -1,7 +1,9 @@
 """The assurance section of ``codegen verify``: the static checks and the proof of a C folder, together.
 
 One call runs MISRA C:2012 (cppcheck's addon), clang-tidy and gcc -fanalyzer
-on the folder, and the Frama-C EVA proof on each variant in it, and says
+on the folder, and the Frama-C EVA proof on each variant in it (float or
+fixed point: :func:`verify.static.proof.prove` reads which from the
+variant's header and proves the claims of that kind), and says
 whether everything passed: every finding documented in the deviation record,
 every property proved. A tool that is missing, fails or times out is a
 failed check with its reason (``--static off`` is the only way to skip).
@@ -99,7 +101,13 @@ def assurance_markdown(rep: AssuranceReport) -> str:
             for prop in p.not_proved():
                 L.append(f"- NOT PROVED {p.prefix}: {prop}")
         L.append("")
-        L.append(f"Proof flags: `{' '.join(rep.proofs[0].flags)}`.")
+        # One line per set of flags: float and fixed-point variants are proved with different ones.
+        flag_sets: dict[tuple[str, ...], list[str]] = {}
+        for p in rep.proofs:
+            flag_sets.setdefault(tuple(p.flags), []).append(p.prefix)
+        for flags, prefixes in flag_sets.items():
+            which = "" if len(flag_sets) == 1 else f" ({', '.join(prefixes)})"
+            L.append(f"Proof flags{which}: `{' '.join(flags)}`.")
     for f in rep.failures:
         L.append(f"- FAILED to run: {f}")
     L.append("")

@@ -21,6 +21,8 @@ next to a copy of the variant's files in a temporary folder, and runs
    conclude (tau as the age of the held frame). EVA takes the window function
    by that contract (``-eva-use-spec``): the sum is a relation between N + 1
    memory cells that its intervals cannot hold.
+   For a variant with the buffered receiver, WP proves the ``loop assigns``
+   of a step emitted with loops (EVA checks none of them).
 
 The properties come from Frama-C's own consolidated report (``-report-csv``):
 a property counts as proved only with the status ``Valid`` (proved, and so is
@@ -53,6 +55,41 @@ Why the options (:data:`WARN_FLAGS`, :data:`EVA_FLAGS`, :func:`_main_flags`):
 The buffered receiver stores y only when it is finite, a relation between a
 flag and y; the harness gives y as three classes EVA keeps apart (a
 ``split``): every finite value, -inf or NaN, +inf.
+
+**Fixed point** (``numeric_type`` "fixed"): the same harness and runs, with
+integer claims. y and r are every value of the word (the stated ranges'
+outside included) and the properties are ranges: ``u`` within [u_min,
+u_max] counts, every ``yh`` within [Y_COUNT_MIN, Y_COUNT_MAX], every ``duh``
+within +-(u_max - u_min), ``u_prev`` within the limits, ``r_prev`` an
+accepted setpoint or a reset's y0, the row and the delay; for the buffered
+receiver every stored sample within the y range and ``yb_pos``. Those are
+the ranges the accumulator bound of :mod:`codegen.fixed` assumes, so EVA's
+0 alarms under :data:`FIXED_WARN_FLAGS` (no signed overflow, in the
+accumulator or anywhere; no shift of a negative value, left or right, nor by
+too much; no division by zero; no wrap-around; no downcast that does not
+fit) is the design-time bound checked on the code, for every input. The
+differences from the float runs:
+
+- ``-inline-calls <in_range>,<step>``: the range test, as ``is_finite``;
+- ``-eva-widening-delay`` (the longest history + 3): a history is a shift
+  register whose cells take their range one step after another; widened
+  before they are all full, a cell still filling would be pushed to the
+  bounds of its type;
+- the buffered receiver's y is split into the classes within, below and
+  above the y range; and its interpolation between the value read last
+  sample and an older received one (``prev + div_round(yb - prev, span)``)
+  lies between the two, a relation of three values that intervals cannot
+  hold: the C asserts it (``interpolated``), EVA uses it, and WP proves it
+  from the contract the harness gives ``div_round`` (``rounded``: between 0
+  and num), which WP proves too (:data:`WINDOW_PROVERS`). WP's integer
+  model takes the conversion back to the word as exact there; EVA proves
+  that it is (no downcast alarm).
+
+A limit of the receiver's proof: EVA sees a slot the receiver cleared (0)
+and a received one as one interval, so ``yb_range`` and then ``yh_range``
+are proved only when the y range holds 0 (a derived range, y0 -+ reach,
+does when |y0| <= reach; a stated one may not, and then the proof fails
+rather than passing wrongly).
 """
 
 from __future__ import annotations
@@ -76,8 +113,8 @@ from verify.cbuild import find_prefixes
 
 from . import StaticToolError, find_tool
 
-__all__ = ["EVA_FLAGS", "FIXED_WARN_FLAGS", "FLOAT_PROVERS", "WARN_FLAGS", "WINDOW_PROVERS", "Property", "ProofError", "ProofResult",
-           "Variant", "harness_text", "prove", "read_variant"]
+__all__ = ["EVA_FLAGS", "FIXED_WARN_FLAGS", "FLOAT_PROVERS", "WARN_FLAGS", "WINDOW_PROVERS", "Property",
+           "ProofError", "ProofResult", "Variant", "harness_text", "prove", "read_variant"]
 
 HARNESS_TEMPLATE = Path(__file__).resolve().parent / "harness.c.j2"
 HARNESS_NAME = "proof_harness.c"
@@ -188,7 +225,7 @@ def _names(prefix: str) -> dict[str, str]:
     """The generated names the harness uses: the prefix plus codegen.render's suffixes."""
     lower = ("real_t", "in_t", "out_t", "instance_t", "init", "reset", "step", "tables", "mul", "sub", "add",
              "div", "is_finite", "window_push", "window_estimate", "real_max",
-             "rescale", "in_range", "div_round")
+             "rescale", "in_range", "div_round", "buffer_slot")
     upper = ("N_DELAYS", "D_ROW0", "N_BUF", "Y_COUNT_MIN", "Y_COUNT_MAX", "SP_COUNT_MIN", "SP_COUNT_MAX")
     names = {s: f"{prefix}_{s}" for s in lower}
     names.update({s: f"{prefix.upper()}_{s}" for s in upper})
@@ -374,16 +411,31 @@ def _window_flags(v: Variant, provers: _Provers) -> list[str]:
 
 
 def _main_flags(v: Variant, provers: _Provers) -> list[str]:
-    """EVA over the harness, then (with a window) WP on what EVA took as given."""
+    """EVA over the harness, then WP on what EVA took as given or cannot decide."""
     p = v.prefix
     sizes = [v.n("N_Y"), v.n("N_DU")] + ([v.n("N_BUF")] if v.buffered else [v.n("WINDOW")])
     inlined = f"{p}_{'in_range' if v.fixed else 'is_finite'},{p}_step"
     flags = ["-main", "main", "-inline-calls", inlined, "-remove-inlined", inlined, *_warn_flags(v), *EVA_FLAGS,
              "-eva-auto-loop-unroll", str(max(sizes) + 1), *_EVA_QUIET]
+    if v.fixed:
+        # The histories are shift registers: a cell takes its range only when the one before it has,
+        # one step later. Widened before they are all full, a cell still filling would be widened
+        # past its range (to the type's bounds), so widening waits for the longest to fill.
+        flags += ["-eva-widening-delay", str(max(sizes) + 3)]
     if not v.buffered:
         flags += ["-eva-use-spec", f"{p}_window_push"]
     flags += ["-from-verify-assigns"]  # the harness's assigns clauses, checked against EVA's results
-    if not v.buffered:
+    if v.buffered and v.fixed:
+        # The interpolation between two received values stays between them: asserted in the C,
+        # proved from the rounded division's contract, which is proved too; and the assigns of
+        # the step's own loops (none when it is unrolled).
+        flags += ["-then", "-wp", "-wp-fct", f"main,{p}_buffer_read,{p}_div_round",
+                  "-wp-prop", "interpolated,rounded,@assigns", "-wp-no-init-const", *provers.wp("window")]
+    elif v.buffered:
+        # The assigns of the step's own loops (none when it is unrolled).
+        flags += ["-then", "-wp", "-wp-fct", "main", "-wp-prop", "@assigns", "-wp-no-init-const",
+                  *provers.wp("floats")]
+    else:
         # The harness's loop invariant, the delay relation and the assigns of the step's own loops
         # (the gain table's initialiser is of no use there and only slows it); then the window
         # function's contract, which EVA used. Every property of that function is named window
@@ -416,10 +468,13 @@ def _labels(harness: str) -> dict[int, str]:
     return out
 
 
-def _parse_report(text: str, own_files: set[str], labels: dict[int, str] | None = None) -> list[Property]:
+def _parse_report(text: str, own_files: set[str], labels: dict[int, str] | None = None,
+                  file_labels: dict[str, dict[int, str]] | None = None) -> list[Property]:
     """The rows of ``-report-csv`` about ``own_files`` (the libc's specifications left out).
 
-    ``labels`` names the harness's properties by line (see :func:`_labels`).
+    ``labels`` names the harness's properties by line (see :func:`_labels`);
+    ``file_labels`` those of other files by name (the variant's own ACSL, e.g.
+    the fixed-point receiver's ``interpolated``).
     """
     rows: list[list[str]] = []
     for line in text.splitlines()[1:]:
@@ -437,7 +492,7 @@ def _parse_report(text: str, own_files: set[str], labels: dict[int, str] | None 
         n = int(line) if line.isdigit() else 0
         text = " ".join(prop.split())
         label = re.match(r"([A-Za-z_]\w*):\s", text)
-        name = (labels or {}).get(n, "") if file == HARNESS_NAME else ""
+        name = (labels or {}).get(n, "") if file == HARNESS_NAME else (file_labels or {}).get(file, {}).get(n, "")
         out.append(Property(file, n, function, kind, ours, status, text, name or (label[1] if label else "")))
     return out
 
@@ -488,7 +543,9 @@ def prove(c_dir: Path | str, prefix: str | None = None, *, timeout: float = RUN_
             shutil.copyfile(c_dir / f"{v.prefix}{suffix}", work / f"{v.prefix}{suffix}")
         harness = harness_text(v)
         (work / HARNESS_NAME).write_text(harness, encoding="utf-8")
-        provers = _Provers() if v.buffered else _detect_provers(work)
+        # The variant's own named ACSL (none in a float variant).
+        c_labels = {f"{v.prefix}.c": _labels((work / f"{v.prefix}.c").read_text(encoding="utf-8"))}
+        provers = _detect_provers(work)
         env = dict(provers.env)
         # (what, flags, report, the functions whose properties it decides: None for all)
         runs = [("main", _main_flags(v, provers), "report.csv", None)]
@@ -499,7 +556,8 @@ def prove(c_dir: Path | str, prefix: str | None = None, *, timeout: float = RUN_
             for what, flags, csv_name, decides in runs:
                 log = _run(frama_c, [*files, *flags], work, env, timeout, f"{what} run on {v.prefix}")
                 logs.append(log)
-                for prop in _parse_report((work / csv_name).read_text(encoding="utf-8"), own, _labels(harness)):
+                for prop in _parse_report((work / csv_name).read_text(encoding="utf-8"), own, _labels(harness),
+                                          c_labels):
                     if decides is not None and prop.function not in decides:
                         continue  # the window run tries nothing else
                     key = (prop.file, prop.line, prop.kind, prop.text)
@@ -512,8 +570,9 @@ def prove(c_dir: Path | str, prefix: str | None = None, *, timeout: float = RUN_
     m = _ALARMS.search(main_log)
     goals = [(int(a), int(b)) for log in logs for a, b in _WP_GOALS.findall(log)]
     notes = []
-    if not v.buffered and not provers.window:
-        notes.append("no SMT prover for WP (the delay window's contract): install why3 and cvc4 "
+    if (v.fixed or not v.buffered) and not provers.window:
+        what = "the interpolation's contract" if v.buffered else "the delay window's contract"
+        notes.append(f"no SMT prover for WP ({what}): install why3 and cvc4 "
                      "(`apt-get install --no-install-recommends why3 cvc4`)")
     if m is None:
         notes.append("EVA printed no alarm count")
@@ -526,7 +585,8 @@ def prove(c_dir: Path | str, prefix: str | None = None, *, timeout: float = RUN_
         wp_goals=(sum(a for a, _ in goals), sum(b for _, b in goals)), seconds=seconds,
         completed="[eva] done for function main" in main_log,
         # A dropped annotation must not pass for a proved one.
-        missing=tuple(sorted(set(_labels(harness).values()) - {p.name for p in props.values()})),
+        missing=tuple(sorted((set(_labels(harness).values()) | {n for ls in c_labels.values() for n in ls.values()})
+                             - {p.name for p in props.values()})),
         notes=tuple(notes))
 
 
