@@ -84,15 +84,16 @@ class BatchGpcController:
     ----------
     yh, duh : ndarray (n_y, m), (n_du, m)
         Histories, row i = the C's ``yh[i]`` / ``duh[i]`` of every instance
-        (views of one array, ``hist``).
+        (views into shift registers that move in O(1)).
     u_prev, r_prev : ndarray (m,)
     tau_ring : ndarray (m, N) uint16; tau_sum, tau_pos, tau_count : ndarray (m,)
         The delay window (not for the buffered method).
-    yb : ndarray (m, d_b + 1); yb_have : ndarray (m, d_b + 1) bool; yb_pos : ndarray (m,)
-        The buffered receiver's ring (buffered method only).
+    yb : ndarray (d_b + 1, m); yb_have : ndarray (d_b + 1, m) bool; yb_pos : ndarray (m,)
+        The buffered receiver's ring, row j = slot j (buffered method only).
     seen : ndarray (m,) bool
     row, status, out_status : ndarray (m,)
-        The active row, the instance's status and what the last step reported.
+        The active row, the instance's status and what the last step reported
+        (the status bits as uint8: every bit is below 64).
 
     Examples
     --------
@@ -126,13 +127,13 @@ class BatchGpcController:
         self.N, self.d_min, self.d_max = w.n, int(w.d_min), int(w.d_max)
         self.every_sample = w.every_sample
         self.buffer_delay = None if c.buffer is None else int(c.buffer.delay)
-        self._ar = np.arange(self.m)
         self._tmp_y = np.empty((self.n_y, self.m), dtype=real)
         self._tmp_du = np.empty((self.n_du, self.m), dtype=real)
         if self.buffer_delay is not None:
             d = self.buffer_delay
             self._span = np.array([d + 1 - a for a in range(max(d, 1))], dtype=real)  # exact small integers
-            self._ages_down = np.arange(d - 1, -1, -1, dtype=np.int64)
+            self._age_weight = np.arange(1, d + 1, dtype=np.int16 if d < 32767 else np.int32)[:, None]
+            self._ar = np.arange(self.m, dtype=np.int64)
         self.reset()
 
     # --- state -------------------------------------------------------------------
@@ -150,6 +151,8 @@ class BatchGpcController:
         self.r_prev = np.full(m, ref.r_prev, dtype=real)
         self.seen = np.zeros(m, dtype=bool)
         self.row = np.full(m, ref.row, dtype=np.int32)
+        if self.scheduled:  # (1 + n_y + n_du, m): each instance's active row of coefficients
+            self._k = np.take(self.coef, self.row, axis=1)
         self.status = np.full(m, ref.status, dtype=np.uint8)
         self.out_status = np.zeros(m, dtype=np.uint8)
         self._pending = bool(ref.status & STATUS_RESET_FALLBACK)
@@ -161,13 +164,15 @@ class BatchGpcController:
             self.tau_sum = np.zeros(m, dtype=np.int32)
             self.tau_pos = np.zeros(m, dtype=np.int32)
             self.tau_count = np.zeros(m, dtype=np.int32)
+            self._full = False  # every count has reached N
         else:
             nb = self.buffer_delay + 1
-            # The ring doubled (slot j also at j + nb): a slot of any age is pos + age, no wrap.
-            self._yb2 = np.zeros((m, 2 * nb), dtype=real)
-            self._have2 = np.zeros((m, 2 * nb), dtype=bool)
+            # Every instance ages its ring by one slot per sample, so yb_pos is the same for all: row j of
+            # these (slot j of every instance) is also kept at row j + nb, and age a is row pos + a, no wrap.
+            self._yb2 = np.zeros((2 * nb, m), dtype=real)
+            self._have2 = np.zeros((2 * nb, m), dtype=bool)
             self._yb_flat, self._have_flat = self._yb2.reshape(-1), self._have2.reshape(-1)
-            self._yb_base = np.arange(m, dtype=np.int64) * (2 * nb)
+            self._bpos = 0
             self.yb_pos = np.zeros(m, dtype=np.int64)
 
     @property
@@ -182,13 +187,13 @@ class BatchGpcController:
 
     @property
     def yb(self) -> np.ndarray:
-        """(m, d_b + 1): the C's ``yb`` ring (buffered method)."""
-        return self._yb2[:, :self.buffer_delay + 1]
+        """(d_b + 1, m): row j is the C's ``yb[j]`` (buffered method)."""
+        return self._yb2[:self.buffer_delay + 1]
 
     @property
     def yb_have(self) -> np.ndarray:
-        """(m, d_b + 1): the C's ``yb_have`` ring (buffered method)."""
-        return self._have2[:, :self.buffer_delay + 1]
+        """(d_b + 1, m): row j is the C's ``yb_have[j]`` (buffered method)."""
+        return self._have2[:self.buffer_delay + 1]
 
     @property
     def active_delay(self) -> np.ndarray:
@@ -242,8 +247,13 @@ class BatchGpcController:
             if self.scheduled:
                 d_hat, clamped = self._estimate()
                 status |= clamped.view(np.uint8) * np.uint8(STATUS_DELAY_CLAMPED)
-                self.row = d_hat - self.d0
-                k = np.take(self.coef, self.row, axis=1, mode="clip")  # row is within the table: clamped
+                row = d_hat - self.d0
+                # Each instance's coefficient column, gathered again only where its row changed.
+                changed = np.flatnonzero(row != self.row)
+                if changed.size:
+                    self._k[:, changed] = np.take(self.coef, row[changed], axis=1)
+                self.row = row
+                k = self._k
             else:
                 k = self.coef[:, :1]
             ny = self.n_y
@@ -278,32 +288,40 @@ class BatchGpcController:
         ring, pos = self._ring_flat, self.tau_pos
         idx = self._ring_base + pos  # slot pos of each instance in the flat (m, N) ring
         old = ring.take(idx)
-        nxt = pos + 1
-        nxt[nxt == self.N] = 0
         if every:
             # total += τ − ring[pos], as the C's (sum − ring[pos]) + τ, which cannot wrap.
             self.tau_sum = (self.tau_sum - old) + tau
             ring[idx] = tau
+            nxt = pos + 1
+            nxt[nxt == self.N] = 0
             self.tau_pos = nxt
-            self.tau_count = np.minimum(self.tau_count + 1, self.N)
+            if not self._full:
+                self.tau_count = np.minimum(self.tau_count + 1, self.N)
+                self._full = bool(self.tau_count.min() == self.N)
             return
         # The same integers without branches: Δ = τ − ring[pos] where pushed, else 0 (int32: exact).
         delta = tau.astype(np.int32) - old
         delta *= mask
         self.tau_sum = self.tau_sum + delta
         ring[idx] = old + delta
-        self.tau_pos = pos + mask
-        self.tau_pos[self.tau_pos == self.N] = 0
-        self.tau_count = self.tau_count + (mask & (self.tau_count < self.N))
+        nxt = pos + mask
+        nxt[nxt == self.N] = 0
+        self.tau_pos = nxt
+        if not self._full:
+            self.tau_count = self.tau_count + (mask & (self.tau_count < self.N))
+            self._full = bool(self.tau_count.min() == self.N)
 
     def _estimate(self) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`DelayWindow.estimate`: (d̂ clamped, clamped) per instance."""
         count = self.tau_count
-        c = np.maximum(count, 1)
-        d = (2 * (2 * self.tau_sum) + c) // (2 * c)  # round_half_up_ratio(2 Σ, count)
-        empty = count == 0
-        if empty.any():
-            d = np.where(empty, self.d_max, d)
+        if self._full:  # every window holds N values (it never shrinks before a reset)
+            d = (2 * (2 * self.tau_sum) + count) // (2 * count)  # round_half_up_ratio(2 Σ, count)
+        else:
+            c = np.maximum(count, 1)
+            d = (2 * (2 * self.tau_sum) + c) // (2 * c)
+            empty = count == 0
+            if empty.any():  # no τ yet: the largest delay, not clamped
+                d = np.where(empty, self.d_max, d)
         clamped = d > self.d_max
         if self.d_min > 0:  # d̂ >= 0 always: a low clamp at 0 never fires
             clamped |= d < self.d_min
@@ -312,40 +330,38 @@ class BatchGpcController:
 
     def _buffer_read(self, y, tau, store, prev) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`codegen.network.MeasurementBuffer.read` per instance, in the same ring layout."""
-        d, nb = self.buffer_delay, self.buffer_delay + 1
-        yf, hf = self._yb_flat, self._have_flat
-        pos = self.yb_pos - 1
-        pos[pos < 0] = d
-        self.yb_pos = pos
-        q = self._yb_base + pos  # flat index of age 0; age a is q + a
-        for i in (q, q + nb):  # age the ring: the new age-0 slot (and its double) is cleared
-            yf[i] = 0.0
-            hf[i] = False
+        d, nb, m = self.buffer_delay, self.buffer_delay + 1, self.m
+        Y, H, yf, hf = self._yb2, self._have2, self._yb_flat, self._have_flat
+        pos = d if self._bpos == 0 else self._bpos - 1  # age the ring: the new age-0 slot is cleared
+        self._bpos = pos
+        self.yb_pos.fill(pos)
+        Y[pos] = 0.0
+        Y[pos + nb] = 0.0
+        H[pos] = False
+        H[pos + nb] = False
         s = store & (tau <= d)
-        if s.any():
+        if s.any():  # the frame into the slot of its age τ
             idx = np.flatnonzero(s)
-            slot = pos[idx] + tau[idx].astype(np.int64)
+            slot = pos + tau[idx].astype(np.int64)
             slot[slot >= nb] -= nb
-            i = self._yb_base[idx] + slot
+            i = slot * m + idx
             yv = y[idx]
             yf[i] = yv
-            yf[i + nb] = yv
+            yf[i + nb * m] = yv
             hf[i] = True
-            hf[i + nb] = True
-        have = hf.take(q + d)
-        value = np.where(have, yf.take(q + d), prev)
+            hf[i + nb * m] = True
+        have = H[pos + d]
+        value = np.where(have, Y[pos + d], prev)
         gap = ~have
         if d and gap.any():
-            # The oldest received newer sample: the largest age a < d held (scalar: a = d-1 down to 0).
-            g = np.flatnonzero(gap)
-            qg = q[g]
-            held = hf.take(qg[:, None] + self._ages_down)
-            found = held.any(axis=1)
+            # The oldest received newer sample: the largest age a < d held (scalar: a = d-1 down to 0), as
+            # max over a of (a + 1)·held(a) − 1 on the contiguous rows of ages 0 … d−1 (integers: exact).
+            best = np.max(H[pos:pos + d] * self._age_weight, axis=0).astype(np.int64) - 1
+            found = gap & (best >= 0)
             if found.any():
-                g, qg = g[found], qg[found]
-                a = (d - 1) - held[found].argmax(axis=1)
-                pv = prev[g]
-                v = pv + (yf.take(qg + a) - pv) / self._span.take(a)
+                a = np.maximum(best, 0)
+                v = prev + (yf.take((pos + a) * m + self._ar) - prev) / self._span.take(a)
                 # Finite inputs of opposite signs near the type's maximum overflow: hold then.
-                value[g] = np.where(np.isfinite(v), v, pv)
+                v = np.where(np.isfinite(v), v, prev)
+                value = np.where(found, v, value)
         return value, gap

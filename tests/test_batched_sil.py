@@ -28,8 +28,10 @@ from verify.batched import (
     build_batch_module,
     run_sil_batch,
     seeded_scenarios,
+    verify_batched,
     with_networks,
 )
+from verify.scenarios import default_scenarios
 from verify.sil import make_plant, run_sil
 from verify.twin import detect_variants, make_twin
 
@@ -96,10 +98,12 @@ def _run(bb, v, cfg, scs, **kw):
 
 # --- the array twin alone -----------------------------------------------------------------------
 
-@pytest.mark.parametrize("numeric_type", TYPES)
-@pytest.mark.parametrize("method", METHODS)
-def test_the_batch_twin_is_the_scalar_twin_bit_for_bit(method, numeric_type):
-    """Open loop, faults included: every column is a scalar GpcController (every C field, raw bits)."""
+def _open_loop_difference(method: str, numeric_type: str, perturb: bool = False):
+    """The first (sample, instance) where the batch twin and scalar GpcControllers differ in any C field, or None.
+
+    Open loop on random inputs with faults (NaN, ±inf and huge values, τ beyond the table and 65535).
+    With ``perturb`` the batch twin's S[0] of every row is one ulp higher (the comparison must see it).
+    """
     cfg = _cfg(PAPER)
     real = np.float32 if numeric_type == "float32" else np.float64
     bits = np.uint32 if real is np.float32 else np.uint64
@@ -107,6 +111,8 @@ def test_the_batch_twin_is_the_scalar_twin_bit_for_bit(method, numeric_type):
     m, n = 5, 500
     scalar = [gpc_controller(cfg, md, dtype=real) for _ in range(m)]
     batch = BatchGpcController(gpc_controller(cfg, md, dtype=real), m)
+    if perturb:
+        batch.coef[1] = np.nextafter(batch.coef[1], real(np.inf))
     rng = np.random.default_rng(7)
     y = rng.normal(0.003, 0.003, (n, m))
     y[50, 1], y[60, 2], y[70:72, 3], y[80, 0] = np.nan, np.inf, 3e38, -1e300
@@ -124,23 +130,38 @@ def test_the_batch_twin_is_the_scalar_twin_bit_for_bit(method, numeric_type):
     def b(v):
         return np.asarray(v, dtype=real).view(bits)
 
+    def same(c, i, u, ub) -> bool:
+        ok = (b(u) == b(ub[i]) and (c.status, c.out_status, c.row, c.seen) == (
+            batch.status[i], batch.out_status[i], batch.row[i], batch.seen[i])
+            and np.array_equal(b(c.yh), b(batch.yh[:, i])) and np.array_equal(b(c.duh), b(batch.duh[:, i]))
+            and b(c.u_prev) == b(batch.u_prev[i]) and b(c.r_prev) == b(batch.r_prev[i]))
+        if c.buffer is None:
+            w = c.window
+            return ok and (list(w.ring), w.total, w.pos, w.count) == (
+                batch.tau_ring[i].tolist(), batch.tau_sum[i], batch.tau_pos[i], batch.tau_count[i])
+        return (ok and np.array_equal(b(c.buffer.y), b(batch.yb[:, i]))
+                and list(c.buffer.have) == batch.yb_have[:, i].tolist() and c.buffer.pos == batch.yb_pos[i])
+
     with np.errstate(over="ignore", invalid="ignore"):
         for k in range(n):
             ub = batch.step(yr[k], tau[k].astype(np.uint16), new[k], rr[k])
             for i, c in enumerate(scalar):
                 u = c.step(yr[k, i], int(tau[k, i]), bool(new[k, i]), rr[k, i])
-                assert b(u) == b(ub[i]), (k, i)
-                assert (c.status, c.out_status, c.row, c.seen) == (batch.status[i], batch.out_status[i],
-                                                                   batch.row[i], batch.seen[i]), (k, i)
-                assert np.array_equal(b(c.yh), b(batch.yh[:, i])) and np.array_equal(b(c.duh), b(batch.duh[:, i]))
-                assert b(c.u_prev) == b(batch.u_prev[i]) and b(c.r_prev) == b(batch.r_prev[i])
-                if c.buffer is None:
-                    w = c.window
-                    assert (list(w.ring), w.total, w.pos, w.count) == (
-                        batch.tau_ring[i].tolist(), batch.tau_sum[i], batch.tau_pos[i], batch.tau_count[i])
-                else:
-                    assert np.array_equal(b(c.buffer.y), b(batch.yb[i]))
-                    assert list(c.buffer.have) == batch.yb_have[i].tolist() and c.buffer.pos == batch.yb_pos[i]
+                if not same(c, i, u, ub):
+                    return k, i
+    return None
+
+
+@pytest.mark.parametrize("numeric_type", TYPES)
+@pytest.mark.parametrize("method", METHODS)
+def test_the_batch_twin_is_the_scalar_twin_bit_for_bit(method, numeric_type):
+    """Every column is a scalar GpcController in every C field, raw bits, faults included."""
+    assert _open_loop_difference(method, numeric_type) is None
+
+
+@pytest.mark.parametrize("method", ("gain_scheduled", "buffered"))
+def test_the_twin_comparison_sees_a_one_ulp_coefficient_change(method):
+    assert _open_loop_difference(method, "float32", perturb=True) is not None
 
 
 # --- batched SIL on the compiled C --------------------------------------------------------------
@@ -193,6 +214,18 @@ def test_one_instance_is_the_scalar_run(variants):
     _scalar_equal(bb, v, cfg, res, sc)
 
 
+def test_a_module_without_the_runner_or_a_fixed_point_variant_is_refused(variants):
+    from verify.cbuild import build_module
+    from verify.twin import VerifyError
+
+    _, v = variants[("gain_scheduled", "float32")]
+    plain = build_module(v.c_dir, build_root=BUILD_ROOT)
+    with pytest.raises(VerifyError, match="no batch runner"):
+        BatchBinding(plain, v.prefix, v.numeric_type)
+    with pytest.raises(VerifyError, match="float32 and float64"):
+        BatchBinding(plain, v.prefix, "fixed")
+
+
 def test_scenarios_of_different_lengths_are_refused(variants):
     from verify.twin import VerifyError
 
@@ -208,12 +241,13 @@ def test_scenarios_of_different_lengths_are_refused(variants):
 # --- an injected one-ulp fault ------------------------------------------------------------------
 
 _LITERAL = r"(-?0x[0-9a-fA-F]+(?:\.[0-9a-fA-F]*)?p[+-]?\d+)(f?)"
+_ANY = r"-?0x[0-9a-fA-F.]+p[+-]?\d+f?"
 
 
 def _one_ulp(text: str, pattern: str, numeric_type: str) -> str:
     """``text`` with the hex literal that ``pattern`` (a regex with {lit}) names moved up by one ulp."""
     real = np.float32 if numeric_type == "float32" else np.float64
-    rx = re.compile(pattern.format(lit=_LITERAL))
+    rx = re.compile(pattern.format(lit=_LITERAL, any=_ANY))
     m = rx.search(text)
     assert m is not None, pattern
     old = real(float.fromhex(m.group(1)))
@@ -243,12 +277,14 @@ def test_a_one_ulp_coefficient_fault_is_caught_and_located_at_its_instance_and_s
     scs = seeded_scenarios(cfg, m, long_n=0, only=("loss_30",), scale=0.3)["loss_30"]
     good = _run(good_bb, v, cfg, scs, record=True)
     assert good.bit_exact
-    # A row whose first use is not by instance 0: the fault's first instance is then not trivially 0.
+    # S[0] of a row in frequent use that instance 0 is not the first to use: the fault's first instance is then
+    # found by the data, not by the order of the batch.
     rows = good.outputs["row"]
     first = {j: [int(np.argmax(rows[:, i] == j)) if np.any(rows[:, i] == j) else rows.shape[0] for i in range(m)]
              for j in np.unique(rows).tolist()}
-    row = next(j for j, ks in first.items() if min(ks) < rows.shape[0] and int(np.argmin(ks)) != 0)
-    bad_dir = _faulty_copy(v.c_dir, tmp_path / "bad", rf"/\* row {row}: d = \d+ \*/\s*\n\s*{{lit}}, /\* T \*/",
+    row = max((j for j, ks in first.items() if int(np.argmin(ks)) != 0), key=lambda j: int(np.sum(rows == j)))
+    bad_dir = _faulty_copy(v.c_dir, tmp_path / "bad",
+                           rf"/\* row {row}: d = \d+ \*/\s*{{any}}, /\* T \*/\s*\{{{{ /\* S \*/\s*{{lit}}",
                            numeric_type)
     bb, _ = _binding(cfg, bad_dir)
     res = _run(bb, v, cfg, scs)
@@ -261,6 +297,7 @@ def test_a_one_ulp_coefficient_fault_is_caught_and_located_at_its_instance_and_s
                       y0=cfg.model.y0)
         if run.mismatch is not None:
             truth.append((run.mismatch.sample, i))
+    assert truth, "the fault changes no instance: it would not test the comparison"
     sample, instance = min(truth)
     mm = res.mismatch
     assert (mm.sample, mm.instance) == (sample, instance)
@@ -286,3 +323,48 @@ def test_a_one_ulp_operating_point_fault_is_caught_after_init(variants, tmp_path
     assert (mm.sample, mm.instance, mm.instances) == (-1, 0, (0, 1))
     assert mm.located and mm.scalar.sample == -1 and [f for f, _, _ in mm.scalar.state] == ["u_prev"]
 
+
+
+def _coefficient_fault(v, tmp_path, row: int) -> Path:
+    return _faulty_copy(v.c_dir, tmp_path / f"bad_row{row}",
+                        rf"/\* row {row}: d = \d+ \*/\s*{{any}}, /\* T \*/\s*\{{{{ /\* S \*/\s*{{lit}}", v.numeric_type)
+
+
+# --- codegen verify's scenarios, batched -------------------------------------------------------
+
+def test_instance_0_of_the_seeded_scenarios_is_the_verify_scenario():
+    cfg = _cfg(PAPER)
+    ref = {sc.name: sc for sc in default_scenarios(cfg, long_n=500, scale=0.1)}
+    seeded = seeded_scenarios(cfg, 2, long_n=500, scale=0.1)
+    assert list(seeded) == list(ref)
+    for name, (a, b) in seeded.items():
+        sc = ref[name]
+        assert np.array_equal(a.r, sc.r) and (a.y_frames, a.r_faults, a.tau_faults) == (
+            sc.y_frames, sc.r_faults, sc.tau_faults)
+        for f in ("sc_delay", "ca_delay", "sc_lost", "ca_lost"):
+            assert np.array_equal(getattr(a.net, f), getattr(sc.net, f))
+        assert np.array_equal(b.r, sc.r)
+        if not sc.constant_network:  # another seed, another draw
+            assert any(not np.array_equal(getattr(b.net, f), getattr(sc.net, f))
+                       for f in ("sc_delay", "ca_delay", "sc_lost", "ca_lost"))
+    later = seeded_scenarios(cfg, 1, first=1, long_n=500, scale=0.1)
+    assert all(np.array_equal(later[k][0].net.sc_delay, seeded[k][1].net.sc_delay) for k in seeded)
+
+
+def test_verify_batched_runs_the_scenarios_and_its_groups_merge_to_one_batch(variants, tmp_path):
+    cfg = _cfg(PAPER)
+    _, v = variants[("gain_scheduled", "float32")]
+    good = verify_batched(cfg, v.c_dir, v, 3, long_n=300, only=("step_up", "faults", "long"), scale=0.2,
+                          build_root=BUILD_ROOT)
+    assert list(good) == ["step_up", "faults", "long"]
+    assert all(r.bit_exact and r.instances == 3 for r in good.values())
+    bad_dir = _coefficient_fault(v, tmp_path, 3)
+    bv = detect_variants(bad_dir, cfg)[0]
+    kw = dict(long_n=0, only=("loss_30",), scale=0.3, build_root=BUILD_ROOT)
+    whole = verify_batched(cfg, bad_dir, bv, 6, **kw)["loss_30"]
+    groups = verify_batched(cfg, bad_dir, bv, 6, budget=2 * 900, **kw)["loss_30"]  # 3 groups of 2
+    assert not whole.bit_exact and not groups.bit_exact
+    a, b = whole.mismatch, groups.mismatch
+    assert (a.sample, a.instance, a.instances, a.located) == (b.sample, b.instance, b.instances, b.located)
+    assert b.located and a.scalar == b.scalar
+    assert (groups.instances, groups.samples) == (6, whole.samples)

@@ -85,11 +85,15 @@ def test_every_variant_and_both_types_of_an_all_build(tmp_path):
         d = _write(render_all(c, True, analyse=False), tmp_path / nt)
         found = {(v.prefix, v.method, v.numeric_type) for v in detect_variants(d, cfg)}
         assert found == {("clutch_gpc_gs", "gain_scheduled", nt), ("clutch_gpc_avg", "average", nt),
-                         ("clutch_gpc_id", "identification", nt), ("clutch_gpc_buf", "buffered", nt)}
+                         ("clutch_gpc_id", "identification", nt), ("clutch_gpc_buf", "buffered", nt),
+                         ("clutch_gpc_fx", "gain_scheduled", "fixed")}
         rep = _quick(cfg, d, only=("step_up", "faults", "delays_max"))
         assert rep.ok, summary_table(rep)
         for vr in rep.variants:
             assert len(vr.scenarios) == 3 and all(s.bit_exact for s in vr.scenarios)
+            if vr.variant.numeric_type == "fixed":  # regressed against the float64 design only
+                assert vr.other_type == "" and all(len(s.closed_loops) == 1 for s in vr.scenarios)
+                continue
             other = "float64" if nt == "float32" else "float32"
             assert other in vr.other_type
 

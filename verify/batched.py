@@ -31,10 +31,16 @@ instance (sample, inputs, fields) as ``codegen verify`` does. A batched
 difference that the scalar rerun does not reproduce at the same sample is
 reported too, as a disagreement of the two verifier paths.
 
+:func:`verify_batched` runs every scenario of ``codegen verify`` for one
+variant this way over M network seeds (instance 0 is the scalar
+verification's own scenario), in groups of instances that bound the
+memory.
+
 The loop's cost per sample is a few dozen numpy calls over M values and
 one C call, so the rate grows with M until the plant or memory bandwidth
-bounds it (``bench/bench_sil_batched.py``). Memory: the links of all
-instances, about 20·n·M bytes, plus with ``record`` the recorded structs.
+bounds it (``bench/bench_sil_batched.py``). Memory: the scenarios and
+their stacked links, about 40·n·M bytes, plus with ``record`` the
+recorded structs. Float32 and float64 variants; fixed point is not batched.
 """
 
 from __future__ import annotations
@@ -49,12 +55,12 @@ import numpy as np
 
 from codegen.batch_twin import BatchGpcController
 from codegen.config import Config
-from codegen.controllers import STATUS_SATURATED, GpcController
+from codegen.controllers import STATUS_SATURATED, TAU_MAX, GpcController
 
 from .cbuild import DEFAULT_BUILD_ROOT, ExtraSource, build_module, find_prefixes
 from .scenarios import LONG_RUN, Scenario, default_scenarios
-from .sil import SilRun, prepare_links, run_sil
-from .twin import REAL, CBinding, Mismatch, StructLayout, VerifyError
+from .sil import SilRun, make_plant, prepare_links, run_sil
+from .twin import REAL, CBinding, CVariant, Mismatch, StructLayout, VerifyError, make_twin
 
 __all__ = [
     "RUNNER_SOURCE",
@@ -67,6 +73,8 @@ __all__ = [
     "BatchMismatch",
     "BatchSilRun",
     "run_sil_batch",
+    "BATCH_BUDGET",
+    "verify_batched",
 ]
 
 RUNNER_SOURCE = Path(__file__).resolve().parent / "runner" / "batch.c"
@@ -188,7 +196,7 @@ _STATE = {
     "status": ("one", lambda t: t.status),
 }
 _BUFFERED = {k: v for k, v in _STATE.items() if not k.startswith("tau_")}
-_BUFFERED.update({"yb": ("cols", lambda t: t.yb), "yb_have": ("cols", lambda t: t.yb_have),
+_BUFFERED.update({"yb": ("rows", lambda t: t.yb), "yb_have": ("rows", lambda t: t.yb_have),
                   "yb_pos": ("one", lambda t: t.yb_pos)})
 _OUT = {"u": ("one", None), "delay": ("one", lambda t: t.active_delay), "row": ("one", lambda t: t.row),
         "status": ("one", lambda t: t.out_status)}
@@ -320,7 +328,13 @@ def batch_plant(plant, m: int):
 
 
 def with_networks(sc: Scenario, nets: Sequence) -> list[Scenario]:
-    """``sc`` once per network realisation (the same setpoint and faults), one scenario per instance."""
+    """``sc`` once per network realisation (the same setpoint and faults), one scenario per instance.
+
+    Raises
+    ------
+    VerifyError
+        For a realisation of another length than the scenario.
+    """
     out = []
     for net in nets:
         if net.n != sc.n:
@@ -329,24 +343,31 @@ def with_networks(sc: Scenario, nets: Sequence) -> list[Scenario]:
     return out
 
 
-def seeded_scenarios(cfg: Config, m: int, *, long_n: int = LONG_RUN, only: tuple[str, ...] | None = None,
-                     scale: float = 1.0) -> dict[str, list[Scenario]]:
+def seeded_scenarios(cfg: Config, m: int, *, first: int = 0, long_n: int = LONG_RUN,
+                     only: tuple[str, ...] | None = None, scale: float = 1.0) -> dict[str, list[Scenario]]:
     """The scenarios of ``codegen verify`` for m network seeds: name -> one scenario per instance.
 
-    Instance i is :func:`verify.scenarios.default_scenarios` of ``cfg`` with
+    Instance i (i = first … first + m − 1) is
+    :func:`verify.scenarios.default_scenarios` of ``cfg`` with
     ``network.seed`` raised by i, so instance 0 is the scenario the scalar
     verification runs, and the others draw their delays and losses from
     other seeds (scenarios with a constant, loss-free network are the same
-    for every instance). Costs about 2 ms per instance and scenario set,
-    plus the long run's draw.
+    for every instance). ``long_n``, ``only`` and ``scale`` are
+    ``default_scenarios``'s. Costs about 2 ms per instance, plus the long
+    run's draw; a scenario holds about 26 bytes per sample.
+
+    Raises
+    ------
+    VerifyError
+        For m < 1 or first < 0.
     """
     from codegen.network import NetworkSpec
 
-    if int(m) < 1:
-        raise VerifyError(f"the batch needs m >= 1 instances (got {m})")
+    if int(m) < 1 or int(first) < 0:
+        raise VerifyError(f"the batch needs m >= 1 instances from first >= 0 (got m = {m}, first = {first})")
     net = cfg.network if cfg.network is not None else NetworkSpec()
     out: dict[str, list[Scenario]] = {}
-    for i in range(int(m)):
+    for i in range(int(first), int(first) + int(m)):
         ci = dataclasses.replace(cfg, network=dataclasses.replace(net, seed=net.seed + i))
         for sc in default_scenarios(ci, long_n=long_n, only=only, scale=scale):
             out.setdefault(sc.name, []).append(sc)
@@ -409,7 +430,10 @@ class BatchSilRun:
     ``record``, (n, M) arrays: the plant output ``y``, the controller's
     input ``y_in``, the applied voltage ``u_applied``, and the C's
     ``outputs`` and ``states`` after every step (the C's struct layouts).
-    ``seconds`` is the loop, ``setup_seconds`` the links, arrays and twin.
+    ``seconds`` is the loop (wall clock), ``cpu_seconds`` the process's CPU
+    time in it, ``setup_seconds`` the links, arrays and twin. On a
+    mismatch the recorded arrays have ``samples`` rows, the last one the
+    differing sample (``u_applied`` NaN there).
     """
 
     scenarios: tuple[str, ...]
@@ -428,6 +452,7 @@ class BatchSilRun:
     outputs: np.ndarray | None = None
     states: np.ndarray | None = None
     profile: dict[str, float] = field(default_factory=dict)
+    cpu_seconds: float = 0.0
 
     @property
     def bit_exact(self) -> bool:
@@ -457,8 +482,9 @@ def _ring_gather(held: np.ndarray) -> tuple[int, np.ndarray]:
     k = np.arange(n)[:, None]
     have = held >= 0
     age = np.where(have, k - held, 0)
-    ring = int(age.max()) + 1 if n else 1
-    return ring, np.where(have, held % ring, ring) * m + np.arange(m)
+    ring = int(age.max()) + 1 if age.size else 1
+    index = np.int32 if (ring + 1) * m < 2 ** 31 else np.int64
+    return ring, (np.where(have, held % ring, ring) * m + np.arange(m)).astype(index)
 
 
 def _stack(scs: Sequence[Scenario], real) -> _Stacked:
@@ -471,6 +497,8 @@ def _stack(scs: Sequence[Scenario], real) -> _Stacked:
     frames: dict[int, list] = {}
     for i, sc in enumerate(scs):
         L = prepare_links(sc)  # the scalar SIL's inputs, faults applied
+        if L.tau and not 0 <= min(L.tau) <= max(L.tau) <= TAU_MAX:
+            raise VerifyError(f"{sc.name}: a delay stamp outside 0..{TAU_MAX} (the C's uint16_t)")
         held[:, i] = L.held
         ca_held[:, i] = L.ca_held
         tau[:, i] = L.tau
@@ -583,7 +611,7 @@ def run_sil_batch(bb: BatchBinding, twin: GpcController, plant, scenarios: Seque
     saturated = np.zeros(m, dtype=np.int64)
     rec = {}
     if record:
-        rec = {"y": np.empty((n, m)), "y_in": np.empty((n, m), dtype=real), "u_applied": np.empty((n, m)),
+        rec = {"y": np.empty((n, m)), "y_in": np.empty((n, m), dtype=real), "u_applied": np.full((n, m), np.nan),
                "outputs": np.empty((n, m), dtype=bb.outputs.numpy_dtype()),
                "states": np.empty((n, m), dtype=bb.state.numpy_dtype())}
     step_many, inst_p, out_p, in_p = bb.step_many, ca.inst, ca.out, ca.inp_c
@@ -608,6 +636,7 @@ def run_sil_batch(bb: BatchBinding, twin: GpcController, plant, scenarios: Seque
         else:
             where = "after init (C) / reset (twin): "
     t_plant = t_twin = t_c = t_cmp = 0.0
+    cpu0 = time.process_time()
     t0 = clock()
     done = 0
     with np.errstate(over="ignore", invalid="ignore"):  # huge inputs overflow on purpose
@@ -640,6 +669,11 @@ def run_sil_batch(bb: BatchBinding, twin: GpcController, plant, scenarios: Seque
             if profile:
                 td = clock()
                 t_twin += td - tc
+            if record:
+                rec["y"][k] = yk
+                rec["y_in"][k] = yv
+                rec["outputs"][k] = cb.out
+                rec["states"][k] = cb.state
             img.pack(bt, ut)
             if not np.array_equal(c_words, t_words):
                 found = _differences(bb, cb, tb, with_outputs=True)
@@ -657,11 +691,7 @@ def run_sil_batch(bb: BatchBinding, twin: GpcController, plant, scenarios: Seque
             ur[k % u_ring] = c_u
             ua = ur_flat.take(u_gather[k])
             if record:
-                rec["y"][k] = yk
-                rec["y_in"][k] = yv
                 rec["u_applied"][k] = ua
-                rec["outputs"][k] = cb.out
-                rec["states"][k] = cb.state
             if profile:
                 tf = clock()
             bplant.advance(ua)
@@ -670,6 +700,7 @@ def run_sil_batch(bb: BatchBinding, twin: GpcController, plant, scenarios: Seque
         else:
             done = n if found is None else 0
     seconds = clock() - t0
+    cpu = time.process_time() - cpu0
     mismatch = None
     if found:
         i, o, s = found[0]
@@ -691,10 +722,107 @@ def run_sil_batch(bb: BatchBinding, twin: GpcController, plant, scenarios: Seque
         rec = {key: v[:done] for key, v in rec.items()}
     return BatchSilRun(scenarios=tuple(sc.name for sc in scs), numeric_type=bb.numeric_type, instances=m,
                        samples=done, n_planned=n, mismatch=mismatch, status_seen=status_seen,
-                       saturated=saturated, seconds=seconds, setup_seconds=setup, profile=prof, **rec)
+                       saturated=saturated, seconds=seconds, setup_seconds=setup, profile=prof, cpu_seconds=cpu,
+                       **rec)
 
 
 def _located(mm: BatchMismatch, rerun: SilRun) -> BatchMismatch:
     m = rerun.mismatch
     return dataclasses.replace(mm, scalar=m, scalar_samples=rerun.n,
                                located=m is not None and m.sample == mm.sample)
+
+
+# --- every scenario of codegen verify, batched ------------------------------------------------
+
+BATCH_BUDGET = 20_000_000
+"""Instance-samples of scenarios held at once by :func:`verify_batched` (about 0.8 GB with their links)."""
+
+
+def verify_batched(cfg: Config, c_dir: Path | str, variant: CVariant, m: int, *, long_n: int = LONG_RUN,
+                   only: tuple[str, ...] | None = None, scale: float = 1.0,
+                   build_root: Path | str = DEFAULT_BUILD_ROOT, budget: int = BATCH_BUDGET,
+                   locate: bool = True) -> dict[str, BatchSilRun]:
+    """The SIL scenarios of ``codegen verify`` for one variant, each over m network seeds, batched.
+
+    Instance i of every scenario is :func:`seeded_scenarios`' (instance 0 is
+    the scalar verification's own scenario; network seed raised by i). The
+    instances are run in groups small enough that the scenarios of a group
+    hold at most ``budget`` instance-samples; the groups' results are
+    merged: ``mismatch`` is the first (sample, then instance) over all
+    groups, its instance numbered in the whole batch, ``samples`` the
+    fewest any group ran, ``status_seen`` and ``saturated`` per instance.
+
+    Parameters
+    ----------
+    cfg : Config
+        The design config (as for :func:`verify.suite.verify_c_dir`).
+    c_dir : path
+        The folder of the generated C.
+    variant : CVariant
+        One variant of it (:func:`verify.twin.detect_variants`), float32 or float64.
+    m : int
+        Instances (network seeds) per scenario, >= 1.
+    long_n, only, scale
+        As :func:`verify.scenarios.default_scenarios`.
+    build_root : path
+        The cffi build cache.
+    budget : int
+        Instance-samples of scenarios built at once.
+    locate : bool
+        Rerun the first differing instance of a group through the scalar SIL.
+
+    Returns
+    -------
+    dict
+        Scenario name -> :class:`BatchSilRun`, in the order of ``default_scenarios``.
+
+    Raises
+    ------
+    VerifyError
+        A fixed-point variant, m < 1, or a C the batch twin does not fit.
+    CBuildError
+        When the C (with the runner) does not compile.
+    """
+    m = int(m)
+    if m < 1:
+        raise VerifyError(f"--batch: needs m >= 1 instances (got {m})")
+    bb = BatchBinding(build_batch_module(c_dir, prefixes=[variant.prefix], build_root=build_root), variant.prefix,
+                      variant.numeric_type)
+    twin, plant = make_twin(cfg, variant.method, variant.numeric_type), make_plant(cfg)
+    lengths = {sc.name: sc.n for sc in default_scenarios(cfg, long_n=long_n, only=only, scale=scale)}
+    parts: dict[str, list[tuple[int, BatchSilRun]]] = {name: [] for name in lengths}
+    # The long run alone, the short scenarios together: each pass in groups of instances within the budget.
+    for names in ([k for k in lengths if k != "long"], [k for k in lengths if k == "long"]):
+        if not names:
+            continue
+        group = max(1, min(m, int(budget) // max(1, sum(lengths[k] for k in names))))
+        for first in range(0, m, group):
+            count = min(group, m - first)
+            scs = seeded_scenarios(cfg, count, first=first, long_n=long_n if "long" in names else 0,
+                                   only=tuple(names), scale=scale)
+            for name in names:
+                parts[name].append((first, run_sil_batch(bb, twin, plant, scs.pop(name), u0=cfg.model.u0,
+                                                         y0=cfg.model.y0, locate=locate)))
+    return {name: _merge(runs) for name, runs in parts.items()}
+
+
+def _merge(parts: list[tuple[int, BatchSilRun]]) -> BatchSilRun:
+    """One run of several groups of instances (group g's instance 0 is instance ``first`` of the whole)."""
+    if len(parts) == 1 and parts[0][0] == 0:
+        return parts[0][1]
+    found = [(r.mismatch.sample, first + r.mismatch.instance, first, r.mismatch)
+             for first, r in parts if r.mismatch is not None]
+    mismatch = None
+    if found:
+        sample, instance, _, mm = min(found, key=lambda x: (x[0], x[1]))
+        same = sorted(first + i for k, _, first, x in found if k == sample for i in x.instances)
+        mismatch = dataclasses.replace(mm, instance=instance, instances=tuple(same))
+    runs = [r for _, r in parts]
+    return BatchSilRun(
+        scenarios=tuple(name for r in runs for name in r.scenarios), numeric_type=runs[0].numeric_type,
+        instances=sum(r.instances for r in runs), samples=min(r.samples for r in runs),
+        n_planned=runs[0].n_planned, mismatch=mismatch,
+        status_seen=np.concatenate([r.status_seen for r in runs]),
+        saturated=np.concatenate([r.saturated for r in runs]),
+        seconds=sum(r.seconds for r in runs), setup_seconds=sum(r.setup_seconds for r in runs),
+        cpu_seconds=sum(r.cpu_seconds for r in runs))
