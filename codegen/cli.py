@@ -351,6 +351,9 @@ def cmd_verify(args) -> int:
     if args.long < 0:
         raise CodegenError(f"--long: must be >= 0 samples (got {args.long})")
     check_flag("--long", args.long, "verify --long")
+    check_flag("--batch", args.batch, "verify --batch")
+    if args.batch < 0:
+        raise CodegenError(f"--batch: must be >= 0 instances (got {args.batch})")
     from .files import check_output
 
     check_output(args.out, folder=True)
@@ -365,7 +368,7 @@ def cmd_verify(args) -> int:
     if targets == ():
         raise CodegenError(f"--target: names no target (got {args.target!r})")
     rep = verify_c_dir(cfg, args.c_dir, arm=args.arm, long_n=args.long, update_golden=args.update_golden,
-                       targets=targets, static=args.static == "on", traces=args.mdf)
+                       targets=targets, static=args.static == "on", traces=args.mdf, batch=args.batch)
     if args.static == "off":
         rep.notes.append("static rules and proof not run (--static off)")
     sys.stdout.write(summary_table(rep))
@@ -539,6 +542,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="replay on ARM under qemu-arm: when installed (default), required, or not at all")
     p.add_argument("--long", type=int, default=100_000, metavar="N",
                    help="samples of the long run (default: 100000)")
+    p.add_argument("--batch", type=int, default=0, metavar="M",
+                   help="also run every scenario over M network seeds, M instances of the C per call against "
+                        "the array twin (float variants; default 0: not run)")
     p.add_argument("--target", default=None, metavar="LIST",
                    help="where the C runs besides the host: comma-separated among armv7, cortex-m4f, cortex-m7, "
                         "cortex-m3, cortex-m0 (default: all; --arm says whether missing tools skip or fail)")

@@ -80,6 +80,9 @@ LIMITS: tuple[Limit, ...] = (
     Limit("campaign --workers", 256, "workers", "local processes or LocalCluster workers on one machine"),
     Limit("verify --long", 2_000_000, "samples", "the long SIL run keeps every sample's record: 1.5 GB peak "
           "measured at 1,000,000 (3 GB at the bound), about 20 s per million samples"),
+    Limit("verify --batch", 100_000, "instances", "instances per scenario; they run in groups of at most "
+          "20 million instance-samples (about 0.8 GB), so the bound is one of time: 7 million instance-samples "
+          "per second around the ARX model"),
 )
 
 

@@ -368,3 +368,34 @@ def test_verify_batched_runs_the_scenarios_and_its_groups_merge_to_one_batch(var
     assert (a.sample, a.instance, a.instances, a.located) == (b.sample, b.instance, b.instances, b.located)
     assert b.located and a.scalar == b.scalar
     assert (groups.instances, groups.samples) == (6, whole.samples)
+
+
+def test_codegen_verify_batch_runs_the_batches_and_fails_on_a_one_ulp_fault(variants, tmp_path):
+    """`codegen verify --batch M`: each scenario over M seeds in the child; a fault fails the variant, located."""
+    from verify.report import summary_table
+    from verify.suite import verify_c_dir
+
+    cfg = _cfg(PAPER)
+    _, v = variants[("average", "float32")]
+    quick = dict(arm="off", long_n=0, scale=0.2, only=("step_up", "loss_30"), regression=False, coverage=False,
+                 golden=False, build_root=BUILD_ROOT, batch=5)
+    rep = verify_c_dir(cfg, v.c_dir, **quick)
+    (vr,) = rep.variants
+    assert rep.ok and [b["scenario"] for b in vr.batch] == ["step_up", "loss_30"]
+    assert all(b["bit_exact"] and b["instances"] == 5 for b in vr.batch)
+    assert "batch   " in summary_table(rep) and "5 instances per scenario" in vr.batch_note
+    bad = verify_c_dir(cfg, _coefficient_fault(v, tmp_path, 0), **quick)
+    (bvr,) = bad.variants
+    assert bad.exit_status == 1 and not all(b["bit_exact"] for b in bvr.batch)
+    assert any(b["mismatch"] and b["mismatch"].startswith("instance ") for b in bvr.batch)
+
+
+def test_codegen_verify_rejects_a_batch_out_of_range(tmp_path):
+    import subprocess
+    import sys
+
+    for m in ("-1", "100001"):
+        proc = subprocess.run([sys.executable, "-m", "codegen", "verify", "--batch", m, "--out", str(tmp_path / "r")],
+                              capture_output=True, text=True, cwd=ROOT)
+        assert proc.returncode == 2 and "--batch" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+        assert not (tmp_path / "r").exists()

@@ -103,6 +103,11 @@ def summary_table(rep: VerifyReport) -> str:
                 out.append(f"pil     {name} {t.target} ({t.machine}): {res}{extra}{ins}")
         if v.pil_note:
             out.append(f"pil     {name}: {v.pil_note}")
+        for b in v.batch:
+            res = "bit-exact" if b["bit_exact"] else f"MISMATCH: {b['mismatch']}"
+            out.append(f"batch   {name} {b['scenario']}: {b['instances']} x {b['samples']} samples, {res}")
+        if v.batch_note:
+            out.append(f"batch   {name}: {v.batch_note}")
         for o in v.objects:
             out.append(f"objects {name} {o.target}: " + ("ok (no data/bss, undefined only "
                        f"{', '.join(o.undefined) or 'none'}, step stack {o.step_stack} B)" if o.ok
@@ -257,6 +262,12 @@ def report_markdown(rep: VerifyReport) -> str:
             L += ["", v.structural.format().rstrip("\n")]
         elif v.structural_note:
             L += ["", f"Structural coverage: {v.structural_note}."]
+        if v.batch:
+            L += ["", f"Batched SIL ({v.batch_note}): " + "; ".join(
+                f"{b['scenario']} {'bit-exact' if b['bit_exact'] else 'MISMATCH ' + str(b['mismatch'])}"
+                for b in v.batch) + "."]
+        elif v.batch_note:
+            L += ["", f"Batched SIL: {v.batch_note}."]
         if v.pil is not None:
             L += ["", v.pil.format().rstrip("\n"), "", f"PIL vectors: {v.pil_note}."]
         elif v.pil_note:
@@ -335,6 +346,7 @@ def report_json(rep: VerifyReport) -> str:
                         for o in v.objects],
             "objects_notes": v.objects_notes,
             "pil": None if v.pil is None else v.pil.as_dict(), "pil_note": v.pil_note,
+            "batch": v.batch, "batch_note": v.batch_note,
             "structural": None if v.structural is None else v.structural.as_dict(),
             "structural_note": v.structural_note,
             "coverage": None if v.coverage is None else {

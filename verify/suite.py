@@ -58,6 +58,7 @@ from .twin import (
 __all__ = ["ARM_MODES", "Timeout", "ScenarioResult", "VariantResult", "VerifyReport", "verify_c_dir"]
 
 ARM_MODES = ("auto", "require", "off")
+BATCH_MAX = 100_000  # --batch: instances per scenario (codegen.limits "verify --batch")
 
 
 @dataclass
@@ -114,6 +115,8 @@ class VariantResult:
     pil: object = None                             # verify.pil.PilReport (bare-metal Cortex-M under qemu-system)
     pil_note: str = ""
     fault: Fault | None = None                     # the host C crashed, aborted or hung (verify.isolation)
+    batch: list = field(default_factory=list)      # --batch M: one summary dict per scenario (verify.batched)
+    batch_note: str = ""
 
     @property
     def coverage_ok(self) -> bool:
@@ -125,7 +128,7 @@ class VariantResult:
                 and (self.golden is None or self.golden.ok) and all(o.ok for o in self.objects)
                 and not any(n.startswith("failed") for n in self.objects_notes)
                 and self.coverage_ok and all(m is None for _, _, m in self.directed)
-                and self.pil_ok and self.structural_ok)
+                and self.pil_ok and self.structural_ok and all(b["bit_exact"] for b in self.batch))
 
     @property
     def structural_ok(self) -> bool:
@@ -221,6 +224,7 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
                  coverage: bool = True, targets: tuple[str, ...] | None = None,
                  build_root: Path | str = DEFAULT_BUILD_ROOT,
                  timeout: Timeout | None = None, static: bool = False, traces: bool = False,
+                 batch: int = 0,
                  progress: Callable[[str], None] | None = None) -> VerifyReport:
     """Verify the generated C in ``c_dir`` against the design of ``cfg``.
 
@@ -259,6 +263,9 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
         :data:`verify.isolation.DEFAULT_TIMEOUT`: 60 s + 2 ms per sample).
     traces : bool
         Keep every bit-exact SIL run in ``VariantResult.traces`` (for ``--mdf``).
+    batch : int
+        Also run every scenario over ``batch`` network seeds at once, M instances of the C per call
+        against the array twin (:mod:`verify.batched`; float variants); 0: not run.
     static : bool
         Also run the static rules and the proof on the folder
         (:mod:`verify.static.assurance`; ``codegen verify`` does unless
@@ -285,6 +292,8 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
         raise VerifyError(f"--arm must be one of {', '.join(ARM_MODES)} (got {arm!r})")
     if long_n < 0:
         raise VerifyError(f"--long must be >= 0 samples (got {long_n})")
+    if not 0 <= batch <= BATCH_MAX:
+        raise VerifyError(f"--batch must be in 0..{BATCH_MAX} instances (got {batch})")
     t_start = time.perf_counter()
     c_dir = Path(c_dir)
     build_root = Path(build_root).resolve()
@@ -322,7 +331,8 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
                 arm_fail = f"cross build failed: {_one_line(exc)}"
         path = golden_path(cfg.source, v.prefix, golden_dir, v.numeric_type)
         task = _HostTask(cfg, c_dir.resolve(), prefixes, build_root, v, scenarios, regression, coverage,
-                         path if golden and path.is_file() else None, golden and update_golden)
+                         path if golden and path.is_file() else None, golden and update_golden,
+                         batch, long_n, only, scale)
         out = run_isolated(_host_checks, task, timeout=timeout)
         runs, new_golden = _take_host_checks(vr, out, scenarios)
         if traces:
@@ -387,6 +397,10 @@ class _HostTask:
     coverage: bool
     golden_file: Path | None       # committed golden vectors to replay
     golden_update: bool            # also make (and replay) the new golden vectors
+    batch: int = 0                 # --batch M (verify.batched), with the scenario selection below
+    long_n: int = 0
+    only: tuple | None = None
+    scale: float = 1.0
 
 
 def _host_checks(probe: Probe, task: _HostTask) -> dict:
@@ -440,6 +454,8 @@ def _host_checks(probe: Probe, task: _HostTask) -> dict:
            "directed": cov.directed, "directed_seqs": cov.directed_seqs, "golden": None, "new_golden": None}
     if task.golden_file is not None:
         out["golden"] = _replay_golden(probe, b, v, task.golden_file)
+    if task.batch:
+        out["batch"], out["batch_note"] = _batched(probe, task)
     if task.golden_update and results and all(x.bit_exact for x in results):
         text = golden_text(v, cfg.source, runs)
         work = Path(tempfile.mkdtemp(prefix="golden-", dir=task.build_root))
@@ -450,6 +466,24 @@ def _host_checks(probe: Probe, task: _HostTask) -> dict:
         finally:
             shutil.rmtree(work, ignore_errors=True)
     return out
+
+
+def _batched(probe: Probe, task: _HostTask) -> tuple[list, str]:
+    """--batch M: every scenario over M network seeds through verify.batched; small summaries for the parent."""
+    v = task.variant
+    if v.numeric_type == "fixed":
+        return [], "not run: fixed point is not batched (the scalar SIL above covers it)"
+    from .batched import verify_batched
+
+    probe.phase("batch", f"{task.batch} instances per scenario", task.batch)
+    t0 = time.perf_counter()
+    runs = verify_batched(task.cfg, task.c_dir, v, task.batch, long_n=task.long_n, only=task.only,
+                          scale=task.scale, build_root=task.build_root)
+    out = [{"scenario": name, "instances": r.instances, "samples": r.samples, "planned": r.n_planned,
+            "bit_exact": bool(r.bit_exact), "seconds": r.seconds,
+            "mismatch": None if r.mismatch is None else r.mismatch.message()} for name, r in runs.items()]
+    total = sum(b["instances"] * b["samples"] for b in out)
+    return out, f"{task.batch} instances per scenario, {total:,} instance-samples in {time.perf_counter() - t0:.1f} s"
 
 
 def _replay_golden(probe: Probe, b, v: CVariant, path: Path) -> GoldenResult:
@@ -484,6 +518,7 @@ def _take_host_checks(vr: VariantResult, out, scenarios: list) -> tuple[dict, tu
     vr.directed = r["directed"]
     vr.directed_seqs = r["directed_seqs"]
     vr.golden = r["golden"]
+    vr.batch, vr.batch_note = r.get("batch", []), r.get("batch_note", "")
     return runs, r["new_golden"]
 
 
