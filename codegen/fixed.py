@@ -21,7 +21,9 @@ The formats are derived here, not chosen by hand (:func:`derive_formats`):
    the family with more bits gives some up (f_S = F − f_y, f_R = F − f_u), so
    both products land on 2^−F with no shift.
 4. F is lowered until the worst sum, Σ over one row of |coefficient| × the
-   largest count each signal can hold, plus |u_prev|, stays below
+   largest count each signal can hold (r: the setpoint's or the y range's,
+   since a reset's y0 stands in for r until the first accepted setpoint),
+   plus |u_prev|, stays below
    2^(A−1): the accumulator cannot overflow for any input the law accepts
    (inputs outside their ranges are rejected before the sum).
 
@@ -250,7 +252,9 @@ def derive_formats(table: RstTable, *, word: int, acc: int, rounding: str, y_ran
     y_min_c, y_max_c = to_counts(y_range[0], fy), to_counts(y_range[1], fy)
     r_min_c, r_max_c = to_counts(r_range[0], fy), to_counts(r_range[1], fy)
     y_c = max(abs(y_min_c), abs(y_max_c))
-    r_c = max(abs(r_min_c), abs(r_max_c))
+    # r is the previous accepted setpoint when an input is rejected, and that is y0 (any y in range)
+    # right after a reset: T's term must cover the y range too.
+    r_c = max(abs(r_min_c), abs(r_max_c), y_c)
     du_c = 2 * sig_max           # |u - u_prev| of two in-format values
     limit = (1 << (acc - 1)) - 1
     start = F

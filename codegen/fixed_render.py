@@ -17,7 +17,7 @@ __all__ = ["fixed_design", "fixed_render_context", "C_TYPES"]
 
 # word -> (value type, accumulator type by accumulator bits, unsigned accumulator)
 C_TYPES = {16: "int16_t", 32: "int32_t"}
-_ACC_TYPES = {32: ("int32_t", "uint32_t", "UINT32_C"), 64: ("int64_t", "uint64_t", "UINT64_C")}
+_ACC_TYPES = {32: ("int32_t", "uint32_t"), 64: ("int64_t", "uint64_t")}
 
 
 def fixed_design(cfg, table) -> tuple[FixedFormats, FixedTable, tuple[str, ...]]:
@@ -46,7 +46,7 @@ def fixed_render_context(cfg, md, *, method: str, prefix: str, unroll: bool | No
         u_min=a.u_min, u_max=a.u_max, u0=m.u0, y0=m.y0, window=g.schedule_window, tau_source=g.schedule_tau,
         d_min=g.d_min, d_max=g.d_max, lam=md.lam, buffer_delay=md.buffer_delay, unroll=unroll)
     fmt, qt, lines = fixed_design(cfg, table)
-    acc_t, uacc_t, uconst = _ACC_TYPES[fmt.acc]
+    acc_t, uacc_t = _ACC_TYPES[fmt.acc]
     per_line = 4
     rows = [{"d": int(d), "t": t, "s_lines": _lines(s, per_line), "r_lines": _lines(r, per_line)}
             for d, t, s, r in zip(qt.d, qt.T, qt.S, qt.R)]
@@ -78,8 +78,6 @@ def fixed_render_context(cfg, md, *, method: str, prefix: str, unroll: bool | No
         "fixed_acc": fmt.acc,
         "fixed_rounding": fmt.rounding,
         "fixed_shift": fmt.shift,
-        "fixed_mask": f"{uconst}(0x{(1 << fmt.shift) - 1:x})" if fmt.shift else "0u",
-        "fixed_half": f"{uconst}(0x{1 << (fmt.shift - 1):x})" if fmt.shift else "0u",
         "fixed_bound": fmt.acc_bound,
         "fixed_q": {"y": fmt.y.text, "u": fmt.u.text, "s": fmt.s.text, "r": fmt.r.text},
         "fixed_frac": {"y": fmt.y.frac, "u": fmt.u.frac, "s": fmt.s.frac, "r": fmt.r.frac, "acc": fmt.acc_frac},

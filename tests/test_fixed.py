@@ -69,7 +69,8 @@ def test_formats_fit_and_the_sum_cannot_overflow(word, acc, method):
     smax = (1 << (word - 2)) - 1
     assert max(abs(fmt.y_min), abs(fmt.y_max), abs(fmt.r_min), abs(fmt.r_max), abs(qt.u_min), abs(qt.u_max)) <= smax
     # The bound recomputed independently: every accepted input's worst sum.
-    yc, rc, duc = max(abs(fmt.y_min), abs(fmt.y_max)), max(abs(fmt.r_min), abs(fmt.r_max)), 2 * smax
+    yc, duc = max(abs(fmt.y_min), abs(fmt.y_max)), 2 * smax
+    rc = max(abs(fmt.r_min), abs(fmt.r_max), yc)  # after a reset, r_prev = y0 may be any y in range
     worst = max(abs(t) * rc + sum(map(abs, s)) * yc + sum(map(abs, r)) * duc for t, s, r in zip(qt.T, qt.S, qt.R))
     assert worst + smax == fmt.acc_bound < (1 << (acc - 1))
     assert any("cannot overflow" in line for line in lines)
