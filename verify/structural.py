@@ -354,7 +354,7 @@ def from_sequence(name: str, u0: float, y0: float, seq: Iterable[Sequence]) -> t
     return (name, u0, y0, y, tau, new, r)
 
 
-def _stimuli(vectors, real: str, u0: float, y0: float) -> list[tuple[str, bytes, int]]:
+def _stimuli(vectors, real: str, u0: float, y0: float, word: int | None = None) -> list[tuple[str, bytes, int]]:
     out = []
     for i, v in enumerate(vectors):
         if len(v) == 7:
@@ -369,7 +369,8 @@ def _stimuli(vectors, real: str, u0: float, y0: float) -> list[tuple[str, bytes,
         y = np.asarray(y)
         out.append((str(name), encode_stimulus(y, np.asarray(tau), np.asarray(new), np.asarray(r),
                                                u0=vu0 if real == "fixed" else float(vu0),
-                                               y0=vy0 if real == "fixed" else float(vy0), real=real), len(y)))
+                                               y0=vy0 if real == "fixed" else float(vy0), real=real,
+                                               word=word), len(y)))
     return out
 
 
@@ -696,7 +697,8 @@ def structural_coverage(c_dir: Path | str, prefix: str, numeric_type: str | None
     t0 = time.perf_counter()
     c_dir, real, _ = _check_args(c_dir, prefix, numeric_type)
     names = [f"{prefix}.c", f"{prefix}_tables.c"]
-    stimuli = _stimuli(vectors, real, u0, y0)
+    word = 8 * _value_size(c_dir, prefix) if real == "fixed" else None
+    stimuli = _stimuli(vectors, real, u0, y0, word)
     if not stimuli:
         raise ValueError("no vectors to measure coverage on")
     work = Path(work_dir).resolve()
