@@ -30,6 +30,7 @@ __all__ = [
     "PiController",
     "SmithPredictor",
     "round_half_up_ratio",
+    "delay_input",
 ]
 
 STATUS_SATURATED = 1
@@ -138,6 +139,33 @@ class DelayWindow:
         if d_hat > self.d_max:
             return self.d_max, True
         return d_hat, False
+
+
+def delay_input(ctrl, y, tau: int, new: bool, accepted: bool, status: int):
+    """Steps 1 (MISSING) to 3 of the law on ``ctrl`` (a float or fixed-point twin): (y to use, status).
+
+    The buffered receiver (the frame stored when new and ``accepted``) or the
+    delay window, then the row of the estimate when scheduled. Integer logic
+    but the receiver's interpolation, which the receiver itself does in the
+    twin's numbers.
+    """
+    if not new:
+        status |= STATUS_MEASUREMENT_MISSING
+    if not 0 <= tau <= TAU_MAX:
+        raise ValueError(f"tau must be in 0..{TAU_MAX} (got {tau})")
+    if ctrl.buffer is not None:
+        ctrl.window.seen = ctrl.window.seen or new
+        y, gap = ctrl.buffer.read(y, tau, new and accepted, ctrl.yh[0])
+        if gap:
+            status |= STATUS_BUFFER_GAP
+    else:
+        ctrl.window.observe(tau, new)
+    if ctrl.scheduled:
+        d_hat, clamped = ctrl.window.estimate()
+        if clamped:
+            status |= STATUS_DELAY_CLAMPED
+        ctrl.row = d_hat - ctrl.d[0]
+    return y, status
 
 
 class GpcController:
@@ -262,22 +290,7 @@ class GpcController:
         if not finite:
             status |= STATUS_NONFINITE_INPUT
             y, r = self.yh[0], self.r_prev
-        if not new:
-            status |= STATUS_MEASUREMENT_MISSING
-        if not 0 <= tau <= TAU_MAX:
-            raise ValueError(f"tau must be in 0..{TAU_MAX} (got {tau})")
-        if self.buffer is not None:
-            self.window.seen = self.window.seen or new
-            y, gap = self.buffer.read(y, tau, new and finite, self.yh[0])
-            if gap:
-                status |= STATUS_BUFFER_GAP
-        else:
-            self.window.observe(tau, new)
-        if self.scheduled:
-            d_hat, clamped = self.window.estimate()
-            if clamped:
-                status |= STATUS_DELAY_CLAMPED
-            self.row = d_hat - self.d[0]
+        y, status = delay_input(self, y, tau, new, finite, status)
         row = self.row
         self.yh = [y] + self.yh[:-1]
         S, R = self.S[row], self.R[row]

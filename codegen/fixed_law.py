@@ -20,15 +20,7 @@ float law's order anyway.
 
 from __future__ import annotations
 
-from .controllers import (
-    STATUS_BUFFER_GAP,
-    STATUS_DELAY_CLAMPED,
-    STATUS_MEASUREMENT_MISSING,
-    STATUS_RESET_FALLBACK,
-    STATUS_SATURATED,
-    TAU_MAX,
-    DelayWindow,
-)
+from .controllers import STATUS_RESET_FALLBACK, STATUS_SATURATED, DelayWindow, delay_input
 from .fixed import FixedFormats, FixedTable, div_round, rescale
 from .network import MeasurementBuffer
 
@@ -44,24 +36,9 @@ class FixedBuffer(MeasurementBuffer):
         self.rounding = rounding
         super().__init__(delay, int)
 
-    def read(self, y, tau: int, store: bool, prev) -> tuple[int, bool]:
-        d = self.delay
-        self.pos = d if self.pos == 0 else self.pos - 1
-        self.y[self.pos] = 0
-        self.have[self.pos] = False
-        if store and tau <= d:
-            i = self._slot(tau)
-            self.y[i] = y
-            self.have[i] = True
-        i = self._slot(d)
-        if self.have[i]:
-            return self.y[i], False
-        for a in range(d - 1, -1, -1):
-            i = self._slot(a)
-            if self.have[i]:
-                # Both ends are accepted values: the result lies between them, in range.
-                return prev + div_round(self.y[i] - prev, d + 1 - a, self.rounding), True
-        return prev, True
+    def _interpolate(self, prev, y_a, span: int):
+        # Both ends are accepted values: the result lies between them, in range.
+        return prev + div_round(y_a - prev, span, self.rounding)
 
 
 class FixedGpcController:
@@ -134,22 +111,7 @@ class FixedGpcController:
             if self.buffer is None:
                 y = self.yh[0]
             r = self.r_prev
-        if not new:
-            status |= STATUS_MEASUREMENT_MISSING
-        if not 0 <= tau <= TAU_MAX:
-            raise ValueError(f"tau must be in 0..{TAU_MAX} (got {tau})")
-        if self.buffer is not None:
-            self.window.seen = self.window.seen or new
-            y, gap = self.buffer.read(y, tau, new and valid, self.yh[0])
-            if gap:
-                status |= STATUS_BUFFER_GAP
-        else:
-            self.window.observe(tau, new)
-        if self.scheduled:
-            d_hat, clamped = self.window.estimate()
-            if clamped:
-                status |= STATUS_DELAY_CLAMPED
-            self.row = d_hat - self.d[0]
+        y, status = delay_input(self, y, tau, new, valid, status)
         row = self.row
         self.yh = [y] + self.yh[:-1]
         S, R = self.S[row], self.R[row]

@@ -299,10 +299,14 @@ class MeasurementBuffer:
         for a in range(d - 1, -1, -1):
             i = self._slot(a)
             if self.have[i]:
-                v = prev + (self.y[i] - prev) / c(d + 1 - a)
-                # Finite inputs of opposite signs near the type's maximum overflow: hold then.
-                return (v if -self._max <= v <= self._max else prev), True
+                return self._interpolate(prev, self.y[i], d + 1 - a), True
         return prev, True
+
+    def _interpolate(self, prev, y_a, span: int):
+        """The value on the line from prev towards y_a, 1/span of the way (the fixed-point receiver divides in integers)."""
+        v = prev + (y_a - prev) / self.cast(span)
+        # Finite inputs of opposite signs near the type's maximum overflow: hold then.
+        return v if -self._max <= v <= self._max else prev
 
 
 _F64_MAX = float(np.finfo(np.float64).max)
