@@ -32,8 +32,9 @@ STATUS_INPUT_RANGE = 8  # the float law's NONFINITE_INPUT bit: y or r outside it
 class FixedBuffer(MeasurementBuffer):
     """The buffered receiver on counts: interpolation by an integer division, rounded as the law rounds."""
 
-    def __init__(self, delay: int, rounding: str):
+    def __init__(self, delay: int, rounding: str, empty: int = 0):
         self.rounding = rounding
+        self.empty = empty  # Y_COUNT_MIN: every slot of the ring holds a value of the y range (the proof's)
         super().__init__(delay, int)
 
     def _interpolate(self, prev, y_a, span: int):
@@ -62,7 +63,7 @@ class FixedGpcController:
         lo = table.d[0] if d_min is None else d_min
         hi = table.d[-1] if d_max is None else d_max
         self.window = DelayWindow(window, lo, hi, tau_source)
-        self.buffer = None if buffer_delay is None else FixedBuffer(int(buffer_delay), fmt.rounding)
+        self.buffer = None if buffer_delay is None else FixedBuffer(int(buffer_delay), fmt.rounding, fmt.y_min)
         self._acc_limit = 1 << (fmt.acc - 1)
         self.reset()
 

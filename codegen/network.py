@@ -273,8 +273,11 @@ class MeasurementBuffer:
         self._max = cast(np.finfo(np.float32 if cast is np.float32 else np.float64).max)
         self.reset()
 
+    # What an empty slot holds (never read: ``have`` is false); the fixed-point receiver uses a value in range.
+    empty = 0.0
+
     def reset(self) -> None:
-        zero = self.cast(0.0)
+        zero = self.cast(self.empty)
         self.y = [zero] * (self.delay + 1)
         self.have = [False] * (self.delay + 1)
         self.pos = 0
@@ -287,7 +290,7 @@ class MeasurementBuffer:
         """Age the ring, store the frame (when ``store`` and τ <= d_b), return (y of k − d_b, gap)."""
         c, d = self.cast, self.delay
         self.pos = d if self.pos == 0 else self.pos - 1
-        self.y[self.pos] = c(0.0)
+        self.y[self.pos] = c(self.empty)
         self.have[self.pos] = False
         if store and tau <= d:
             i = self._slot(tau)

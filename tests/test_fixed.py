@@ -204,3 +204,17 @@ def test_codegen_verify_passes_a_16_bit_build_with_full_structural_coverage(tmp_
     st = vr.structural
     assert st is not None, vr.structural_note
     assert st.line_pct == 100.0 and st.branch_pct == 100.0 and st.mcdc_pct == 100.0
+
+
+def test_a_y_range_without_zero_is_bit_exact_in_the_buffered_receiver(tmp_path):
+    cfg = _cfg()
+    cfg = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, y0=0.05),
+                              fixed=dataclasses.replace(cfg.fixed, y_range=(0.01, 0.16), r_range=(0.01, 0.16)))
+    c_dir = _render(tmp_path / "c", cfg, methods=("buffered",))
+    b = CBinding(build_module(c_dir, prefixes=["fx_buf"]), "fx_buf", "fixed")
+    twin = make_twin(cfg, "buffered", "fixed")
+    assert twin.buffer.empty == twin.fmt.y_min and twin.fmt.y_min > 0
+    for sc in default_scenarios(cfg, long_n=0, only=("loss_30", "faults"), scale=0.3):
+        run = run_sil(b, twin, make_plant(cfg), sc, u0=cfg.model.u0, y0=cfg.model.y0)
+        assert run.bit_exact, run.mismatch and run.mismatch.message()
+        assert int(run.states["yb"].min()) >= twin.fmt.y_min

@@ -366,3 +366,17 @@ def test_the_fixed_point_flags(folders):
     b = read_variant(folders["w32_loops"], "clutch_gpc_buf")
     bflags = proof._main_flags(b, proof._Provers(window="cvc4", floats="z3"))
     assert "interpolated,rounded,@assigns" in bflags
+
+
+def test_a_buffered_receiver_whose_y_range_excludes_zero_is_proved(tmp_path):
+    """Empty ring slots hold Y_COUNT_MIN, not 0: every slot stays in the stated range, whatever it is."""
+    _need_frama_c()
+    cfg = load_config(CONFIG)
+    cfg = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, y0=0.05),
+                              fixed=dataclasses.replace(cfg.fixed, y_range=(0.01, 0.16), r_range=(0.01, 0.16)))
+    from codegen.build import render_files
+
+    folder = _write(render_files(cfg, "buffered", "clutch_gpc_buf", numeric_type="fixed", analyse=False),
+                    tmp_path / "c")
+    assert "inst->yb[i] = CLUTCH_GPC_BUF_Y_COUNT_MIN;" in (folder / "clutch_gpc_buf.c").read_text()
+    _check_proved(prove(folder, "clutch_gpc_buf"), buffered=True)
