@@ -573,6 +573,10 @@ def a2l_file(cfg: Config, elf: str | Path | None = None, *, instance: str | None
     for option, value in (("--instance", instance), ("--outputs", outputs)):
         if value and not _PATH.match(value):
             raise A2lError(f"{option}: {value!r} is not a C object path like task.gpc, gpc or gpcs[1]")
+    if cfg.codegen.numeric_type == "fixed":
+        raise A2lError(f"{cfg.source}: codegen.numeric_type: a fixed-point variant has no A2L description yet "
+                       "(its counts need one linear COMPU_METHOD per format); describe the float build, or add "
+                       "the formats by hand from the header's FRAC_* macros")
     ctx = variant_context(cfg, analyse=False)
     names = ctx["names"]
     header = render_variant(ctx)[ctx["files"]["h"]]

@@ -218,3 +218,19 @@ def test_a_y_range_without_zero_is_bit_exact_in_the_buffered_receiver(tmp_path):
         run = run_sil(b, twin, make_plant(cfg), sc, u0=cfg.model.u0, y0=cfg.model.y0)
         assert run.bit_exact, run.mismatch and run.mismatch.message()
         assert int(run.states["yb"].min()) >= twin.fmt.y_min
+
+
+@pytest.mark.parametrize("command", [["a2l", "--out", "OUT/x.a2l"], ["verify", "--elf", "ELF", "--out", "OUT"]])
+def test_a2l_and_the_image_check_refuse_a_fixed_point_config_in_one_line(tmp_path, command):
+    path = tmp_path / "c.toml"
+    path.write_text(CONFIG.read_text().replace('numeric_type = "float32"', 'numeric_type = "fixed"')
+                    .replace('identified_config = "dq250_identified.toml"', 'identified_config = "x.toml"'))
+    elf = tmp_path / "fw.elf"
+    elf.write_bytes(b"\\x7fELF")
+    out = tmp_path / "out"
+    argv = [a.replace("OUT", str(out)).replace("ELF", str(elf)) for a in command]
+    proc = subprocess.run([sys.executable, "-m", "codegen", argv[0], "--config", str(path), *argv[1:]],
+                          capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 2, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and "codegen.numeric_type" in proc.stderr
+    assert not out.exists()

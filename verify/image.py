@@ -124,6 +124,9 @@ def check_image(cfg: Config, image: str | Path, *, table_address: int | None = N
     """
     from codegen.build import variant_context
 
+    if cfg.codegen.numeric_type == "fixed":
+        raise ImageError(f"{cfg.source}: codegen.numeric_type: the image check compares float tables; a "
+                         "fixed-point table is not checked yet")
     ctx = variant_context(cfg, analyse=False)
     names, design_values = table_layout(ctx)
     real, bits_t, size = _REAL[ctx["numeric_type"]]
