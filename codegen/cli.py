@@ -339,7 +339,20 @@ def cmd_build(args) -> int:
     _warn_slow_design(cfg)  # after the design succeeded: an unstable one is the error, alone
     for path in paths:
         print(f"wrote {path}")
+    _print_fixed_formats(cfg, args.all)
     return EXIT_OK
+
+
+def _print_fixed_formats(cfg, all_variants: bool) -> None:
+    """The derivation of every fixed-point variant's formats (also in its .c header comment)."""
+    from .build import typed_variants
+    from .delays import design_method
+    from .fixed_render import fixed_design
+
+    for method, prefix, nt in typed_variants(cfg, all_variants):
+        if nt == "fixed":
+            for line in fixed_design(cfg, design_method(cfg, method, check=False, analyse=False).table)[2]:
+                print(f"fixed point {prefix}: {line}")
 
 
 def cmd_verify(args) -> int:

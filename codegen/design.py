@@ -42,6 +42,8 @@ class Design:
     # The T-filter T(q⁻¹) of every row ((1.0,): none) and gpc.horizon_rule.
     t_filter: tuple[float, ...] = (1.0,)
     horizon_rule: str = "paper"
+    # codegen.numeric_type = "fixed": the derived formats, their derivation and the table in counts.
+    fixed_point: dict | None = None
 
 
 def build_design(cfg: Config, check: bool = True) -> Design:
@@ -62,7 +64,23 @@ def build_design(cfg: Config, check: bool = True) -> Design:
         reference_alpha=g.reference_alpha, u_min=cfg.actuator.u_min, u_max=cfg.actuator.u_max,
         y_unit=m.y_unit, u_unit=m.u_unit, model_source=m.source, u0=m.u0, y0=m.y0, delays=rows,
         t_filter=tuple(float(v) for v in g.t_filter), horizon_rule=g.horizon_rule,
+        fixed_point=_fixed_point(cfg, rows) if cfg.codegen.numeric_type == "fixed" else None,
     )
+
+
+def _fixed_point(cfg: Config, rows) -> dict:
+    """The fixed-point formats of the table (codegen.fixed), with the derivation lines and the counts."""
+    from .controllers import RstTable
+    from .fixed_render import fixed_design
+
+    with in_config(cfg.source):
+        fmt, qt, lines = fixed_design(cfg, RstTable.from_rows(rows))
+    out = fmt.as_dict()
+    out["derivation"] = list(lines)
+    out["counts"] = {"u_min": qt.u_min, "u_max": qt.u_max, "u0": qt.u0, "y0": qt.y0,
+                     "rows": [{"d": d, "T": t, "S": list(sq), "R": list(rq)}
+                              for d, t, sq, rq in zip(qt.d, qt.T, qt.S, qt.R)]}
+    return out
 
 
 def _num(x: float) -> float | str:
@@ -122,6 +140,7 @@ def design_to_dict(design: Design) -> dict:
         "t_filter": [float(v) for v in design.t_filter],
         "actuator": {"u_min": design.u_min, "u_max": design.u_max},
         "delays": [_row(r) for r in design.delays],
+        **({"fixed_point": design.fixed_point} if design.fixed_point is not None else {}),
     }
 
 

@@ -234,3 +234,24 @@ def test_a2l_and_the_image_check_refuse_a_fixed_point_config_in_one_line(tmp_pat
     assert proc.returncode == 2, proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and "codegen.numeric_type" in proc.stderr
     assert not out.exists()
+
+
+def test_design_json_and_build_carry_the_derivation(tmp_path):
+    path = tmp_path / "c.toml"
+    path.write_text(CONFIG.read_text().replace('numeric_type = "float32"', 'numeric_type = "fixed"')
+                    .replace('identified_config = "dq250_identified.toml"', 'identified_config = "x.toml"'))
+    import json
+
+    out = tmp_path / "design.json"
+    subprocess.run([sys.executable, "-m", "codegen", "design", "--config", str(path), "--out", str(out)],
+                   check=True, capture_output=True, cwd=ROOT)
+    fp = json.loads(out.read_text())["fixed_point"]
+    cfg = load_config(path)
+    fmt, qt, lines = fixed_design(cfg, design_method(cfg, "gain_scheduled", check=False, analyse=False).table)
+    assert fp["derivation"] == list(lines) and fp["shift"] == fmt.shift
+    assert [r["T"] for r in fp["counts"]["rows"]] == list(qt.T)
+    proc = subprocess.run([sys.executable, "-m", "codegen", "build", "--config", str(path), "--out",
+                           str(tmp_path / "c")], check=True, capture_output=True, text=True, cwd=ROOT)
+    assert [ln for ln in proc.stdout.splitlines() if ln.startswith("fixed point clutch_gpc: ")] == \
+        [f"fixed point clutch_gpc: {ln}" for ln in lines]
+    assert all(ln in (tmp_path / "c" / "clutch_gpc.c").read_text() for ln in lines)
