@@ -106,6 +106,7 @@ import numpy as np
 from . import __version__
 from .config import Config
 from .errors import CodegenError
+from .a2l_numbers import numbers_of
 from .render import NUMERIC_TYPES, TEMPLATE_DIR
 
 __all__ = ["A2lError", "A2lFile", "EXAMPLE_INSTANCE", "EXAMPLE_OUTPUTS", "UPDATE_COMMAND", "CALIBRATION_FACTOR",
@@ -119,7 +120,6 @@ UPDATE_COMMAND = ("a2ltool {a2l} --elffile FIRMWARE.elf --update ADDRESSES --upd
                   "--output FIRMWARE.a2l")
 CALIBRATION_FACTOR = 4.0
 
-_A2L_TYPE = {"float32": "FLOAT32_IEEE", "float64": "FLOAT64_IEEE"}
 # C type of a header field -> (A2L data type, bytes, DWARF base-type encoding)
 _DW_ATE_BOOLEAN, _DW_ATE_FLOAT, _DW_ATE_UNSIGNED = 0x02, 0x04, 0x07
 _INT_TYPES = {"uint16_t": ("UWORD", 2, _DW_ATE_UNSIGNED), "uint32_t": ("ULONG", 4, _DW_ATE_UNSIGNED),
@@ -405,7 +405,8 @@ def _locate(elf: _Elf, objs: list[_Object], path: str | None, type_name: str, op
     return found[0]
 
 
-def _check_struct(elf: _Elf, obj: _Object, fields: list[_Field], real_bytes: int) -> dict[str, int]:
+def _check_struct(elf: _Elf, obj: _Object, fields: list[_Field], real_bytes: int,
+                  real_encoding: int = _DW_ATE_FLOAT) -> dict[str, int]:
     """Member offsets of ``obj``, after checking its members are the header's fields."""
     t = obj.type
     where = f"{elf.path}: {obj.path} ({t.names[0] if t.names else 'struct'})"
@@ -422,7 +423,7 @@ def _check_struct(elf: _Elf, obj: _Object, fields: list[_Field], real_bytes: int
                 raise A2lError(f"{where}: {name} has {mt.count if mt.kind == 'array' else 1} elements, "
                                f"the header {f.count}")
             elem = mt.element
-        size, encoding = (real_bytes, _DW_ATE_FLOAT) if f.ctype == "real" else _INT_TYPES[f.ctype][1:]
+        size, encoding = (real_bytes, real_encoding) if f.ctype == "real" else _INT_TYPES[f.ctype][1:]
         if elem.kind != "base" or elem.size != size or elem.encoding != encoding:
             raise A2lError(f"{where}: {name} is not a {size}-byte {f.ctype}")
         offsets[name] = offset
@@ -573,10 +574,6 @@ def a2l_file(cfg: Config, elf: str | Path | None = None, *, instance: str | None
     for option, value in (("--instance", instance), ("--outputs", outputs)):
         if value and not _PATH.match(value):
             raise A2lError(f"{option}: {value!r} is not a C object path like task.gpc, gpc or gpcs[1]")
-    if cfg.codegen.numeric_type == "fixed":
-        raise A2lError(f"{cfg.source}: codegen.numeric_type: a fixed-point variant has no A2L description yet "
-                       "(its counts need one linear COMPU_METHOD per format); describe the float build, or add "
-                       "the formats by hand from the header's FRAC_* macros")
     ctx = variant_context(cfg, analyse=False)
     names = ctx["names"]
     header = render_variant(ctx)[ctx["files"]["h"]]
@@ -585,7 +582,8 @@ def a2l_file(cfg: Config, elf: str | Path | None = None, *, instance: str | None
     bits = sorted(((v, k[len(upper) + len("_STATUS_"):]) for k, v in macros.items()
                    if k.startswith(upper + "_STATUS_")))
     real_bytes = ctx["real_bytes"]
-    real_max = ctx["real_max"]
+    nums = numbers_of(ctx)
+    sc = nums.scale
     a2l_name = name or f"{prefix}.a2l"
     notes: list[str] = []
 
@@ -608,8 +606,9 @@ def a2l_file(cfg: Config, elf: str | Path | None = None, *, instance: str | None
         inst = _locate(img, objs, instance, names["instance_t"], "--instance", True)
         outs = None if outputs == "" else _locate(img, objs, outputs or None, names["out_t"], "--outputs",
                                                   outputs is not None)
-        inst_off = _check_struct(img, inst, structs["instance_t"], real_bytes)
-        outs_off = _check_struct(img, outs, structs["out_t"], real_bytes) if outs is not None else {}
+        inst_off = _check_struct(img, inst, structs["instance_t"], real_bytes, nums.encoding)
+        outs_off = (_check_struct(img, outs, structs["out_t"], real_bytes, nums.encoding)
+                    if outs is not None else {})
         little = img.little
         if outs is None:
             notes.append(f"{img.path}: no static {names['out_t']}: the outputs of the step are not described "
@@ -629,7 +628,7 @@ def a2l_file(cfg: Config, elf: str | Path | None = None, *, instance: str | None
                      f"{UPDATE_COMMAND.format(a2l=a2l_name)}")
     placeholder = elf is None
 
-    rtype = _A2L_TYPE[ctx["numeric_type"]]
+    rtype = nums.datatype
     b = _Builder(f"{prefix}.{rtype}", placeholder)
     y_unit, u_unit = cfg.model.y_unit, cfg.model.u_unit
     cm = {k: f"{prefix}.{k}" for k in ("y", "u", "gain", "ratio", "samples", "count", "bool", "status", "bit")}
@@ -645,12 +644,16 @@ def a2l_file(cfg: Config, elf: str | Path | None = None, *, instance: str | None
         "S": [v for r in rows for line in r["s_lines"] for v in line],
         "R": [v for r in rows for line in r["r_lines"] for v in line],
     }
-    lim = {k: _calibration_limit(v, real_max) for k, v in fam.items()}
-    volts = [ctx["u_min"], ctx["u_max"], ctx["u0"]]
-    lim["u"] = _calibration_limit(volts, real_max)
+    # Physical values (a fixed-point table holds counts); the limits stay within what the word holds.
+    fam_of = {"T": "gain", "S": "gain", "R": "ratio"}
+    lim = {k: _calibration_limit([x * sc[fam_of[k]] for x in v], nums.physical_max(fam_of[k]))
+           for k, v in fam.items()}
+    volts = [ctx["u_min"] * sc["u"], ctx["u_max"] * sc["u"], ctx["u0"] * sc["u"]]
+    lim["u"] = _calibration_limit(volts, nums.physical_max("u"))
     a_sum, b_sum = float(sum(cfg.model.A)), float(sum(cfg.model.B))
     reach = abs(b_sum / a_sum) * max(abs(ctx["u_min"]), abs(ctx["u_max"])) if a_sum != 0.0 else 0.0
-    lim["y"] = _calibration_limit([ctx["y0"]], real_max, floor=reach if math.isfinite(reach) else 0.0)
+    lim["y"] = _calibration_limit([ctx["y0"] * sc["y"]], nums.physical_max("y"),
+                                  floor=min(reach, nums.physical_max("y")) if math.isfinite(reach) else 0.0)
     limits = [
         b.characteristic(f"{tp}.u_min", table_address, "VALUE", "lower voltage limit u_min", cm["u"], lim["u"],
                          f"{prefix}.u_min"),
@@ -692,13 +695,18 @@ def a2l_file(cfg: Config, elf: str | Path | None = None, *, instance: str | None
 
     def semantics(struct: str, f: _Field) -> tuple[str, float, float]:
         n_rows = ctx["n_delays"]
-        du_span = float(NUMERIC_TYPES[ctx["numeric_type"]][3](ctx["u_max"]) -
-                        NUMERIC_TYPES[ctx["numeric_type"]][3](ctx["u_min"]))
+        if nums.linear:
+            du_span = (ctx["u_max"] - ctx["u_min"]) * sc["u"]
+        else:
+            du_span = float(NUMERIC_TYPES[ctx["numeric_type"]][3](ctx["u_max"]) -
+                            NUMERIC_TYPES[ctx["numeric_type"]][3](ctx["u_min"]))
+        y_max = nums.physical_max("y")
+        u_lo, u_hi = ctx["u_min"] * sc["u"], ctx["u_max"] * sc["u"]
         table = {
-            "yh": (cm["y"], -real_max, real_max), "r_prev": (cm["y"], -real_max, real_max),
-            "yb": (cm["y"], -real_max, real_max),
+            "yh": (cm["y"], -y_max, y_max), "r_prev": (cm["y"], -y_max, y_max),
+            "yb": (cm["y"], -y_max, y_max),
             "duh": (cm["u"], -du_span, du_span),
-            "u_prev": (cm["u"], ctx["u_min"], ctx["u_max"]), "u": (cm["u"], ctx["u_min"], ctx["u_max"]),
+            "u_prev": (cm["u"], u_lo, u_hi), "u": (cm["u"], u_lo, u_hi),
             "tau_ring": (cm["samples"], 0, 65535), "tau_sum": (cm["samples"], 0, 65535 * ctx["window"]),
             "tau_pos": (cm["count"], 0, ctx["window"] - 1), "tau_count": (cm["count"], 0, ctx["window"]),
             "seen": (cm["bool"], 0, 1), "yb_have": (cm["bool"], 0, 1),
@@ -769,7 +777,7 @@ def a2l_file(cfg: Config, elf: str | Path | None = None, *, instance: str | None
     b.groups = ordered
 
     # Conversions.
-    fmt_real = "%15.9" if ctx["numeric_type"] == "float32" else "%23.17"
+    fmt_real = nums.fmt
     compu_methods = [
         {"name": cm["y"], "text": f"output y [{y_unit}]", "kind": "IDENTICAL", "format": fmt_real, "unit": y_unit},
         {"name": cm["u"], "text": f"voltage u [{u_unit}]", "kind": "IDENTICAL", "format": fmt_real, "unit": u_unit},
@@ -801,6 +809,11 @@ def a2l_file(cfg: Config, elf: str | Path | None = None, *, instance: str | None
     for c in compu_methods:
         c["text"] = _text(c["text"])
         c.setdefault("vtab", None)
+        c.setdefault("coeffs", None)
+    if nums.linear:  # counts: physical = 2^-f * counts per family
+        for c, family in zip(compu_methods, ("y", "u", "gain", "ratio")):
+            c["kind"], c["coeffs"] = "LINEAR", f"{_num(sc[family])} 0"
+            c["text"] = _text(c["text"] + f", counts of 2^-{int(round(-math.log2(sc[family])))}")
 
     constants = [(k, str(v)) for k, v in macros.items() if k.startswith(upper + "_")]
     constants.append((f"{upper}_SAMPLE_TIME_S", _num(cfg.T)))

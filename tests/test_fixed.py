@@ -220,8 +220,8 @@ def test_a_y_range_without_zero_is_bit_exact_in_the_buffered_receiver(tmp_path):
         assert int(run.states["yb"].min()) >= twin.fmt.y_min
 
 
-@pytest.mark.parametrize("command", [["a2l", "--out", "OUT/x.a2l"], ["verify", "--elf", "ELF", "--out", "OUT"]])
-def test_a2l_and_the_image_check_refuse_a_fixed_point_config_in_one_line(tmp_path, command):
+@pytest.mark.parametrize("command", [["verify", "--elf", "ELF", "--out", "OUT"]])
+def test_the_image_check_refuses_a_fixed_point_config_in_one_line(tmp_path, command):
     path = tmp_path / "c.toml"
     path.write_text(CONFIG.read_text().replace('numeric_type = "float32"', 'numeric_type = "fixed"')
                     .replace('identified_config = "dq250_identified.toml"', 'identified_config = "x.toml"'))
