@@ -41,7 +41,7 @@ from pathlib import Path  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from codegen.build import render_files  # noqa: E402
+from bench_sil import _c_dir  # noqa: E402  (the same rendered folder as the scalar bench)
 from codegen.config import load_config  # noqa: E402
 from codegen.network import NetworkSpec, realise  # noqa: E402
 from verify.batched import BatchBinding, build_batch_module, run_sil_batch, with_networks  # noqa: E402
@@ -67,14 +67,6 @@ def _pin(cpu: int | None) -> str:
     except (AttributeError, OSError) as exc:
         return f"not pinned ({exc})"
     return f"pinned to CPU {cpu}"
-
-
-def _c_dir(cfg, tmp: Path) -> Path:
-    out = tmp / Path(cfg.source).stem
-    out.mkdir(parents=True, exist_ok=True)
-    for name, text in render_files(cfg, analyse=False).items():
-        (out / name).write_text(text)
-    return out
 
 
 def _scenarios(cfg, n: int, m: int) -> list:
