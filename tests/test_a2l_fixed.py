@@ -115,3 +115,34 @@ def test_16_bit_words_are_swords(tmp_path):
     assert parsed["warnings"] == [] and set(parsed["layouts"].values()) == {"SWORD"}
     proc = _a2ltool(str(out), "--check", "--strict")
     assert proc.returncode == 0 and "No problems found" in proc.stdout
+
+
+def _table_offset(elf: Path, symbol: str) -> tuple[int, int]:
+    """(file offset, size) of ``symbol``'s bytes in ``elf``."""
+    from elftools.elf.elffile import ELFFile
+
+    with open(elf, "rb") as fh:
+        e = ELFFile(fh)
+        sym = e.get_section_by_name(".symtab").get_symbol_by_name(symbol)[0]
+        sec = e.get_section(sym["st_shndx"])
+        return sec["sh_offset"] + sym["st_value"] - sec["sh_addr"], sym["st_size"]
+
+
+def test_the_image_check_compares_the_counts_and_names_a_changed_one(firmware, tmp_path):
+    cfg, elf = firmware
+    out = tmp_path / "ok"
+    assert main(["verify", "--config", str(cfg), "--elf", str(elf), "--out", str(out)]) == 0
+    assert "bit-identical to the design" in (out / "image_report.md").read_text()
+    # One count more in S[0] of row 3 (u_min, u_max, u0, y0, then rows of t, s[3], r[13]).
+    off, size = _table_offset(elf, "clutch_gpc_tables")
+    index = 4 + 3 * (1 + 3 + 13) + 1
+    data = bytearray(elf.read_bytes())
+    value = int.from_bytes(data[off + 4 * index: off + 4 * index + 4], "little", signed=True)
+    data[off + 4 * index: off + 4 * index + 4] = (value + 1).to_bytes(4, "little", signed=True)
+    bad = tmp_path / "bad.elf"
+    bad.write_bytes(bytes(data))
+    out = tmp_path / "bad"
+    assert main(["verify", "--config", str(cfg), "--elf", str(bad), "--out", str(out)]) == 1
+    text = (out / "image_report.md").read_text()
+    assert "| value | design | image | counts |" in text and "rows[3].s[0] (d = 3)" in text
+    assert "| 1 |" in text and "stay stable" in text

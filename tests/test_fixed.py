@@ -220,22 +220,6 @@ def test_a_y_range_without_zero_is_bit_exact_in_the_buffered_receiver(tmp_path):
         assert int(run.states["yb"].min()) >= twin.fmt.y_min
 
 
-@pytest.mark.parametrize("command", [["verify", "--elf", "ELF", "--out", "OUT"]])
-def test_the_image_check_refuses_a_fixed_point_config_in_one_line(tmp_path, command):
-    path = tmp_path / "c.toml"
-    path.write_text(CONFIG.read_text().replace('numeric_type = "float32"', 'numeric_type = "fixed"')
-                    .replace('identified_config = "dq250_identified.toml"', 'identified_config = "x.toml"'))
-    elf = tmp_path / "fw.elf"
-    elf.write_bytes(b"\\x7fELF")
-    out = tmp_path / "out"
-    argv = [a.replace("OUT", str(out)).replace("ELF", str(elf)) for a in command]
-    proc = subprocess.run([sys.executable, "-m", "codegen", argv[0], "--config", str(path), *argv[1:]],
-                          capture_output=True, text=True, cwd=ROOT)
-    assert proc.returncode == 2, proc.stderr
-    assert len(proc.stderr.strip().splitlines()) == 1 and "codegen.numeric_type" in proc.stderr
-    assert not out.exists()
-
-
 def test_design_json_and_build_carry_the_derivation(tmp_path):
     path = tmp_path / "c.toml"
     path.write_text(CONFIG.read_text().replace('numeric_type = "float32"', 'numeric_type = "fixed"')

@@ -124,12 +124,14 @@ def check_image(cfg: Config, image: str | Path, *, table_address: int | None = N
     """
     from codegen.build import variant_context
 
-    if cfg.codegen.numeric_type == "fixed":
-        raise ImageError(f"{cfg.source}: codegen.numeric_type: the image check compares float tables; a "
-                         "fixed-point table is not checked yet")
     ctx = variant_context(cfg, analyse=False)
     names, design_values = table_layout(ctx)
-    real, bits_t, size = _REAL[ctx["numeric_type"]]
+    if ctx["fixed"]:  # counts: compared as the word's bits; a difference is reported in counts
+        size = ctx["real_bytes"]
+        real, bits_t = (np.int16, np.uint16) if size == 2 else (np.int32, np.uint32)
+    else:
+        real, bits_t, size = _REAL[ctx["numeric_type"]]
+    scale = _physical_scale(ctx, names)
     symbol = ctx["names"]["tables"]
     n_bytes = len(design_values) * size
     path = Path(image)
@@ -141,18 +143,36 @@ def check_image(cfg: Config, image: str | Path, *, table_address: int | None = N
         address, blob, little, _ = _elf_table(path, symbol, n_bytes)
     dtype = np.dtype(real).newbyteorder("<" if little else ">")
     got = np.frombuffer(blob, dtype=dtype).astype(real)
-    want = np.asarray(design_values, dtype=np.float64).astype(real)
+    want = np.asarray(design_values, dtype=np.int64 if ctx["fixed"] else np.float64).astype(real)
     got_bits = got.view(bits_t)
     want_bits = want.view(bits_t)
     rep = ImageReport(source=str(path), symbol=symbol, address=address, size=n_bytes,
                       byte_order="little" if little else "big", numeric_type=ctx["numeric_type"],
                       values=len(design_values))
     for i in np.flatnonzero(got_bits != want_bits):
-        rep.diffs.append(CoefficientDiff(_named(names[i], ctx), float(want[i]), float(got[i]),
-                                         _ulps(int(want_bits[i]), int(got_bits[i]), size, want[i], got[i])))
+        if ctx["fixed"]:  # physical values; the distance in counts (one count is one lsb)
+            rep.diffs.append(CoefficientDiff(_named(names[i], ctx), float(want[i]) * scale[i],
+                                             float(got[i]) * scale[i], abs(int(got[i]) - int(want[i]))))
+        else:
+            rep.diffs.append(CoefficientDiff(_named(names[i], ctx), float(want[i]), float(got[i]),
+                                             _ulps(int(want_bits[i]), int(got_bits[i]), size, want[i], got[i])))
     if rep.diffs:
-        rep.stability = _changed_rows(cfg, ctx, got, {int(i) for i in np.flatnonzero(got_bits != want_bits)})
+        rep.stability = _changed_rows(cfg, ctx, got.astype(np.float64) * scale,
+                                      {int(i) for i in np.flatnonzero(got_bits != want_bits)})
     return rep
+
+
+def _physical_scale(ctx: dict, names: list[str]) -> np.ndarray:
+    """Per table value, the physical value of one stored unit: 1 for floats, 2^-FRAC of its family in fixed point."""
+    if not ctx["fixed"]:
+        return np.ones(len(names))
+    f = ctx["fixed_frac"]
+    family = {"u_min": f["u"], "u_max": f["u"], "u0": f["u"], "y0": f["y"], "t": f["s"], "s": f["s"], "r": f["r"]}
+    out = []
+    for n in names:
+        key = n.rsplit(".", 1)[-1].split("[")[0]
+        out.append(math.ldexp(1.0, -family[key]))
+    return np.asarray(out)
 
 
 def _named(name: str, ctx: dict) -> str:
@@ -253,7 +273,8 @@ def image_markdown(rep: ImageReport) -> str:
     """The image check as a Markdown section."""
     lines = ["## Image check", "", rep.summary(), ""]
     if rep.diffs:
-        lines += ["| value | design | image | ulps |", "| --- | --- | --- | --- |"]
+        unit = "counts" if rep.numeric_type == "fixed" else "ulps"
+        lines += [f"| value | design | image | {unit} |", "| --- | --- | --- | --- |"]
         for d in rep.diffs:
             lines.append(f"| {d.name} | {d.design!r} ({float(d.design).hex()}) | {d.image!r} "
                          f"({float(d.image).hex()}) | {d.ulps if d.ulps is not None else 'NaN'} |")
