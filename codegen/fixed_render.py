@@ -91,8 +91,5 @@ def fixed_render_context(cfg, md, *, method: str, prefix: str, unroll: bool | No
         "u_unit": m.u_unit,
         "acc_type": acc_t,
         "uacc_type": uacc_t,
-        "fixed_formats": fmt,
-        "fixed_table": qt,
     })
-    ctx["lam_text"] = base["lam_text"]
     return ctx

@@ -640,18 +640,22 @@ def twin_outputs(twin, y, tau, new, r, *, u0: float = 0, y0: float = 0,
             u[k] = twin.step(y[k], int(tau[k]), bool(new[k]), r[k])
             delay[k], row[k], status[k] = twin.active_delay, twin.row, twin.out_status
             if st is not None:
-                w = twin.window
-                s = st[k]
-                s["yh"] = twin.yh
-                s["duh"] = twin.duh
-                s["u_prev"], s["r_prev"] = twin.u_prev, twin.r_prev
-                s["row"], s["status"], s["seen"] = twin.row, twin.status, twin.seen
-                if buf is not None:
-                    s["yb"], s["yb_have"], s["yb_pos"] = buf.y, buf.have, buf.pos
-                else:
-                    s["tau_sum"], s["tau_ring"] = w.total, w.ring
-                    s["tau_pos"], s["tau_count"] = w.pos, w.count
+                _record_state(st[k], twin)
     return RunnerOutputs(real, u, delay, row, status, st)
+
+
+def _record_state(s, twin) -> None:
+    """The twin's instance state into one record of the runner's state layout (float or fixed point)."""
+    buf, w = twin.buffer, twin.window
+    s["yh"] = twin.yh
+    s["duh"] = twin.duh
+    s["u_prev"], s["r_prev"] = twin.u_prev, twin.r_prev
+    s["row"], s["status"], s["seen"] = twin.row, twin.status, twin.seen
+    if buf is not None:
+        s["yb"], s["yb_have"], s["yb_pos"] = buf.y, buf.have, buf.pos
+    else:
+        s["tau_sum"], s["tau_ring"] = w.total, w.ring
+        s["tau_pos"], s["tau_count"] = w.pos, w.count
 
 
 def _twin_outputs_fixed(twin, y, tau, new, r, u0, y0, state: bool) -> RunnerOutputs:
@@ -674,17 +678,7 @@ def _twin_outputs_fixed(twin, y, tau, new, r, u0, y0, state: bool) -> RunnerOutp
         u[k] = twin.step(int(y[k]), int(tau[k]), bool(new[k]), int(r[k]))
         delay[k], row[k], status[k] = twin.active_delay, twin.row, twin.out_status
         if st is not None:
-            w = twin.window
-            s = st[k]
-            s["yh"] = twin.yh
-            s["duh"] = twin.duh
-            s["u_prev"], s["r_prev"] = twin.u_prev, twin.r_prev
-            s["row"], s["status"], s["seen"] = twin.row, twin.status, twin.seen
-            if buf is not None:
-                s["yb"], s["yb_have"], s["yb_pos"] = buf.y, buf.have, buf.pos
-            else:
-                s["tau_sum"], s["tau_ring"] = w.total, w.ring
-                s["tau_pos"], s["tau_count"] = w.pos, w.count
+            _record_state(st[k], twin)
     return RunnerOutputs(_FIXED, u, delay, row, status, st)
 
 

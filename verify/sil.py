@@ -29,7 +29,7 @@ from codegen.config import Config
 from codegen.controllers import STATUS_SATURATED, TAU_MAX
 
 from .scenarios import Scenario
-from .numeric import codec_of
+from .numeric import FloatCodec, codec_of
 from .twin import REAL, CBinding, Mismatch, compare_after_step
 
 __all__ = ["ArxPlantFast", "PhysicalPlantFast", "make_plant", "SilRun", "LoopRun", "prepare_links",
@@ -174,12 +174,6 @@ class SilRun:
     @property
     def status_seen(self) -> int:
         return int(np.bitwise_or.reduce(self.outputs["status"])) if self.n else 0
-
-
-def _round_list(values, real):
-    with np.errstate(over="ignore", invalid="ignore"):
-        arr = np.asarray(values, dtype=np.float64).astype(real)
-    return list(arr) if real is np.float32 else arr.tolist()
 
 
 def run_sil(b: CBinding, twin, plant, sc: Scenario, *, u0: float, y0: float, profile: bool = False,
@@ -363,7 +357,7 @@ def run_loop(ctrl, plant, sc: Scenario, *, u0: float, y0: float, real=np.float64
     L = links or prepare_links(sc)
     n = sc.n
     f32 = real is np.float32
-    rr = _round_list(L.r, real)
+    rr = FloatCodec(real).signals(L.r)
     yf = sc.y_frames
     y0r = real(y0) if f32 else float(y0)
     plant.reset()
