@@ -25,8 +25,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 t_import = time.perf_counter()
 from _timing import best_of  # noqa: E402  (bench/ is on sys.path when run as a script)
 
-from codegen.build import build, render_all  # noqa: E402
-from codegen.config import load_config  # noqa: E402
+from codegen.emit.build import build, render_all  # noqa: E402
+from codegen.base.config import load_config  # noqa: E402
 
 t_import = time.perf_counter() - t_import
 
@@ -49,7 +49,7 @@ def main() -> None:
     """Print the benchmark figures."""
     cfg = load_config(ROOT / "configs" / "dq250.toml")
     big = dataclasses.replace(cfg, gpc=dataclasses.replace(cfg.gpc, d_max=1000))
-    print(f"import of codegen.build (python-control, scipy; once per process): {t_import:.2f} s")
+    print(f"import of codegen.emit.build (python-control, scipy; once per process): {t_import:.2f} s")
     print()
     print(f"  {'case':<44} {'best time':>10} {'C text':>10} {'table':>12}")
     with tempfile.TemporaryDirectory() as tmp:

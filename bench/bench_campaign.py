@@ -32,11 +32,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from codegen.campaign.chunks import run_chunk  # noqa: E402
-from codegen.campaign.executors import ChunkExecutor, InlineExecutor, open_executor  # noqa: E402
-from codegen.campaign.plan import make_plan  # noqa: E402
-from codegen.campaign.run import run_campaign  # noqa: E402
-from codegen.campaign.spec import load_spec  # noqa: E402
+from codegen.study.campaign.chunks import run_chunk  # noqa: E402
+from codegen.study.campaign.executors import ChunkExecutor, InlineExecutor, open_executor  # noqa: E402
+from codegen.study.campaign.plan import make_plan  # noqa: E402
+from codegen.study.campaign.run import run_campaign  # noqa: E402
+from codegen.study.campaign.spec import load_spec  # noqa: E402
 
 __all__ = ["main"]
 
@@ -86,12 +86,12 @@ def _compare_reference(plan) -> float:
     scenario length, chunk_runs x network cases x scenarios columns), all
     on the nominal plant: what the campaign costs without per-draw plants.
     """
-    from codegen.campaign.validation import _error_samples, _geometry, _metrics
-    from codegen.closedloop import PhysicalPlant
-    from codegen.compare import _run_links, _stack_links
-    from codegen.network import realise
-    from codegen.plant import PlantModel
-    from codegen.simulator import Simulator
+    from codegen.study.campaign.validation import _error_samples, _geometry, _metrics
+    from codegen.study.closedloop import PhysicalPlant
+    from codegen.study.compare import _run_links, _stack_links
+    from codegen.network.links import realise
+    from codegen.model.plant import PlantModel
+    from codegen.model.simulator import Simulator
 
     spec = plan.spec
     sim = Simulator(PlantModel(spec.base.plant), spec.base.T)

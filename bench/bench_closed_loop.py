@@ -11,17 +11,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 from _timing import best_of  # noqa: E402  (bench/ is on sys.path when run as a script)
 
-from codegen.closedloop import (  # noqa: E402
+from codegen.study.closedloop import (  # noqa: E402
     ArxPlant,
     PhysicalPlant,
     make_controllers,
     run_closed_loop,
 )
-from codegen.compare import compare, run_batch  # noqa: E402
-from codegen.config import ModelSpec, load_config  # noqa: E402
-from codegen.network import realise  # noqa: E402
-from codegen.plant import PlantModel  # noqa: E402
-from codegen.simulator import Simulator  # noqa: E402
+from codegen.study.compare import compare, run_batch  # noqa: E402
+from codegen.base.config import ModelSpec, load_config  # noqa: E402
+from codegen.network.links import realise  # noqa: E402
+from codegen.model.plant import PlantModel  # noqa: E402
+from codegen.model.simulator import Simulator  # noqa: E402
 
 __all__ = ["main"]
 
@@ -66,11 +66,11 @@ def main() -> None:
     Run as ``python bench/bench_closed_loop.py``; asserts nothing.
 
     1. Steps per second per controller with the scalar loop
-       (:func:`codegen.closedloop.run_closed_loop`, one run at a time) and
-       with the batch loop (:func:`codegen.compare.run_batch`, all runs in
+       (:func:`codegen.study.closedloop.run_closed_loop`, one run at a time) and
+       with the batch loop (:func:`codegen.study.compare.run_batch`, all runs in
        lockstep), on the ARX model and on the physical simulator.
     2. The time of a Monte Carlo of a 0.3 s step (300 samples) for all
-       controllers as :func:`codegen.compare.compare` runs it (loops,
+       controllers as :func:`codegen.study.compare.compare` runs it (loops,
        metrics, statistics; no figures) for 10, 100 and 1000 runs.
     """
     base = load_config(ROOT / "configs/dq250.toml")

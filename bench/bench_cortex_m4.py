@@ -16,8 +16,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from verify import arm  # noqa: E402
-from verify.cbuild import CBuildError, find_prefixes  # noqa: E402
+from verify.targets import arm
+from verify.binding.cbuild import CBuildError, find_prefixes  # noqa: E402
 
 __all__ = ["main"]
 

@@ -14,8 +14,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 from _timing import best_of  # noqa: E402  (bench/ is on sys.path when run as a script)
 
-from codegen import gpc  # noqa: E402
-from codegen.config import GpcSpec, ModelSpec  # noqa: E402
+from codegen.design import gpc
+from codegen.base.config import GpcSpec, ModelSpec  # noqa: E402
 
 __all__ = ["main"]
 

@@ -5,10 +5,10 @@ Prints figures; asserts nothing.
 
 One run, one config (default ``configs/dq250.toml``, its method): the
 fixed-point and the float32 variant are rendered into temporary folders
-(:func:`codegen.build.render_files`), each runs the closed loop of the
+(:func:`codegen.emit.build.render_files`), each runs the closed loop of the
 ``prbs`` scenario on the host (the SIL loop, bit-exact with its twin), and
 the recorded controller inputs of that run are replayed on the bare-metal
-images of :mod:`verify.pil` under ``qemu-system-arm``: the fixed point and
+images of :mod:`verify.targets.pil` under ``qemu-system-arm``: the fixed point and
 float32 through soft float on the Cortex-M0 and M3, float32 (and, for
 reference, fixed point) on the Cortex-M4F. Instructions are counted per
 step by the PIL's TCG plugin (QEMU models no cycles: instructions, not
@@ -43,15 +43,15 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from codegen.build import render_files  # noqa: E402
-from codegen.config import load_config  # noqa: E402
-from verify import arm, pil  # noqa: E402
-from verify.cbuild import build_module  # noqa: E402
-from verify.numeric import codec_of  # noqa: E402
-from verify.pil import build as pbuild  # noqa: E402
-from verify.scenarios import default_scenarios  # noqa: E402
-from verify.sil import make_plant, run_sil  # noqa: E402
-from verify.twin import CBinding, make_twin  # noqa: E402
+from codegen.emit.build import render_files  # noqa: E402
+from codegen.base.config import load_config  # noqa: E402
+from verify.targets import arm, pil
+from verify.binding.cbuild import build_module  # noqa: E402
+from verify.binding.numeric import codec_of  # noqa: E402
+from verify.targets.pil import build as pbuild  # noqa: E402
+from verify.sil.scenarios import default_scenarios  # noqa: E402
+from verify.sil.loop import make_plant, run_sil  # noqa: E402
+from verify.binding.twin import CBinding, make_twin  # noqa: E402
 
 __all__ = ["main"]
 

@@ -2,7 +2,7 @@
 
 Run as ``python bench/bench_sil.py``. Prints figures; asserts nothing.
 
-1. Samples per second of :func:`verify.sil.run_sil` (the C step through
+1. Samples per second of :func:`verify.sil.loop.run_sil` (the C step through
    cffi, the twin stepped alongside, every output and state field
    compared, the network links and the plant) around the ARX model
    (paper's design) and around the physical simulator (identified design),
@@ -28,12 +28,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from codegen.build import render_files  # noqa: E402
-from codegen.config import load_config  # noqa: E402
-from verify.cbuild import OPT_FLAGS, build_module  # noqa: E402
-from verify.scenarios import default_scenarios  # noqa: E402
-from verify.sil import make_plant, prepare_links, run_sil  # noqa: E402
-from verify.twin import CBinding, detect_variants, make_twin  # noqa: E402
+from codegen.emit.build import render_files  # noqa: E402
+from codegen.base.config import load_config  # noqa: E402
+from verify.binding.cbuild import OPT_FLAGS, build_module  # noqa: E402
+from verify.sil.scenarios import default_scenarios  # noqa: E402
+from verify.sil.loop import make_plant, prepare_links, run_sil  # noqa: E402
+from verify.binding.twin import CBinding, detect_variants, make_twin  # noqa: E402
 
 __all__ = ["main"]
 

@@ -8,9 +8,9 @@ For the ARX model as plant (the paper's design, gain scheduled, float32)
 and for the physical valve–clutch simulator (the identified design,
 buffered, float32), in one single-threaded process (one core; ``--pin CPU`` pins it):
 
-1. the scalar path, :func:`verify.sil.run_sil` (one cffi call, one twin
+1. the scalar path, :func:`verify.sil.loop.run_sil` (one cffi call, one twin
    step, one struct comparison per sample): samples per second;
-2. the batched path, :func:`verify.batched.run_sil_batch`, for
+2. the batched path, :func:`verify.sil.batched.run_sil_batch`, for
    M = 1, 100, 1000, 10000 instances (M network seeds of the ``long``
    scenario: PRBS setpoint, uniform delays, 20 % loss each way): instance-
    samples per second of the loop (one ``<prefix>_step_many`` call, one
@@ -42,12 +42,13 @@ from pathlib import Path  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench_sil import _c_dir  # noqa: E402  (the same rendered folder as the scalar bench)
-from codegen.config import load_config  # noqa: E402
-from codegen.network import NetworkSpec, realise  # noqa: E402
-from verify.batched import BatchBinding, build_batch_module, run_sil_batch, with_networks  # noqa: E402
-from verify.scenarios import default_scenarios  # noqa: E402
-from verify.sil import make_plant, prepare_links, run_sil  # noqa: E402
-from verify.twin import detect_variants, make_twin  # noqa: E402
+from codegen.base.config import load_config  # noqa: E402
+from codegen.base.netspec import NetworkSpec
+from codegen.network.links import realise
+from verify.sil.batched import BatchBinding, build_batch_module, run_sil_batch, with_networks  # noqa: E402
+from verify.sil.scenarios import default_scenarios  # noqa: E402
+from verify.sil.loop import make_plant, prepare_links, run_sil  # noqa: E402
+from verify.binding.twin import detect_variants, make_twin  # noqa: E402
 
 __all__ = ["main"]
 

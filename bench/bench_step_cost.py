@@ -22,8 +22,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from codegen.build import render_files  # noqa: E402
-from codegen.config import load_config  # noqa: E402
+from codegen.emit.build import render_files  # noqa: E402
+from codegen.base.config import load_config  # noqa: E402
 
 __all__ = ["main"]
 

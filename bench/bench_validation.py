@@ -22,8 +22,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from codegen.config import load_config  # noqa: E402
-from codegen.campaign.requirements import evaluate, summary_line, verdict_markdown  # noqa: E402
+from codegen.base.config import load_config  # noqa: E402
+from codegen.study.campaign.requirements import evaluate, summary_line, verdict_markdown  # noqa: E402
 
 __all__ = ["main"]
 
@@ -63,7 +63,7 @@ def main(argv=None) -> int:
     print("settling speed-up per step scenario (nominal plant, mean over the seeds):")
     print("\n".join(_speedups(rep)))
     if args.tune:
-        from codegen.tune import tune
+        from codegen.study.tune import tune
 
         t0 = time.perf_counter()
         res = tune(load_config(ROOT / "configs/dq250.toml"), design)

@@ -18,7 +18,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from codegen.config import load_config  # noqa: E402
+from codegen.base.config import load_config  # noqa: E402
 from verify.suite import verify_c_dir  # noqa: E402
 
 __all__ = ["main"]

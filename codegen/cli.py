@@ -5,13 +5,18 @@ from __future__ import annotations
 import argparse
 import sys
 import warnings
+from importlib.metadata import entry_points
 from pathlib import Path
 
-from . import __version__
-from .config import DEFAULT_CONFIG, identified_path, load_config
-from .errors import CodegenError
+from codegen import __version__
+from codegen.base.config import DEFAULT_CONFIG, identified_path, load_config
+from codegen.base.errors import CodegenError
 
-__all__ = ["main"]
+__all__ = ["COMMAND_GROUP", "EXIT_FAIL", "EXIT_OK", "EXIT_USAGE", "load", "main", "warn"]
+
+# Entry-point group through which a package adds subcommands: each entry is a function
+# register(add), add(name, func, help) -> argparse parser, as the built-in commands use.
+COMMAND_GROUP = "codegen.commands"
 
 EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
 
@@ -19,23 +24,25 @@ EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
 _said: set[str] = set()  # warnings already given in this run
 
 
-def _warn(msg: str) -> None:
+def warn(msg: str) -> None:
+    """Say ``msg`` once per run, as one line on stderr."""
     if msg not in _said:
         _said.add(msg)
         print(f"codegen: warning: {msg}", file=sys.stderr)
 
 
-def _load(args, path=None):
+def load(args, path=None):
+    """The config of ``args.config`` (or ``path``), its notes said as warnings."""
     cfg = load_config(path or args.config)
     for msg in cfg.notes:
-        _warn(msg)
+        warn(msg)
     return cfg
 
 
 def cmd_design(args) -> int:
-    cfg = _load(args)
-    from .design import build_design, design_to_json
-    from .files import check_output, write_text_atomic
+    cfg = load(args)
+    from codegen.design.design_json import build_design, design_to_json
+    from codegen.base.files import check_output, write_text_atomic
 
     check_output(args.out, folder=False)
     design = build_design(cfg)
@@ -48,10 +55,10 @@ def cmd_design(args) -> int:
 
 
 def cmd_simulate(args) -> int:
-    cfg = _load(args)
-    from .files import check_output, write_files_atomic
-    from .openloop import open_loop_files, run_open_loop
-    from .plant import PlantModel
+    cfg = load(args)
+    from codegen.base.files import check_output, write_files_atomic
+    from codegen.study.openloop import open_loop_files, run_open_loop
+    from codegen.model.plant import PlantModel
 
     check_output(args.out, folder=True)
     if args.csv is not None and args.input not in (None, "csv"):
@@ -70,9 +77,10 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_identify(args) -> int:
-    cfg = _load(args)
-    from .files import write_text_atomic
-    from .identify import identified_config_text, identify_from_config
+    cfg = load(args)
+    from codegen.base.files import write_text_atomic
+    from codegen.design.identified import identified_config_text
+    from codegen.model.identification import identify_from_config
 
     out = args.out or identified_path(args.config, cfg)
     if out.resolve() == Path(args.config).resolve():
@@ -80,7 +88,7 @@ def cmd_identify(args) -> int:
         print(f"codegen: error: {where}: identify would overwrite the config it reads ({out}); name another file",
               file=sys.stderr)
         return EXIT_USAGE
-    from .files import check_output
+    from codegen.base.files import check_output
 
     check_output(out, folder=False)
     result = identify_from_config(cfg)
@@ -91,11 +99,11 @@ def cmd_identify(args) -> int:
 
 
 def _warn_slow_design(cfg, label: str = "") -> None:
-    from .campaign.requirements import design_rise_warning
+    from codegen.study.campaign.requirements import design_rise_warning
 
     msg = design_rise_warning(cfg)
     if msg:
-        _warn(f"{label}{msg}")
+        warn(f"{label}{msg}")
 
 
 class _Progress:
@@ -118,30 +126,30 @@ class _Progress:
 
 def cmd_campaign(args) -> int:
     # The spec names the base config (plant, [requirements], scenarios; --config when it names none)
-    # and the design (controllers); see codegen.campaign.spec.
-    from .campaign.executors import check_options
-    from .campaign.spec import load_spec
+    # and the design (controllers); see codegen.study.campaign.spec.
+    from codegen.study.campaign.executors import check_options
+    from codegen.study.campaign.spec import load_spec
 
     spec = load_spec(args.spec, default_config=args.config)  # before any design: a bad spec fails fast
     check_options(args.executor, args.workers, args.scheduler)
-    from .campaign.plan import make_plan
-    from .campaign.run import check_out_dir
-    from .files import write_folder_atomic
+    from codegen.study.campaign.plan import make_plan
+    from codegen.study.campaign.run import check_out_dir
+    from codegen.base.files import write_folder_atomic
 
     out = check_out_dir(args.out)
     plan = make_plan(spec)
     if args.replay is not None:
-        from .campaign.replay import replay, replay_files, replay_folder
+        from codegen.study.campaign.replay import replay, replay_files, replay_folder
 
         rep = replay(plan, args.replay, out)
         folder = out / "replay" / replay_folder(args.replay)
         write_folder_atomic(folder, replay_files(rep, plan))
         print(f"replayed {rep.run_id}: {rep.recorded} to the recorded row; wrote {folder}")
         return EXIT_FAIL if rep.recorded.startswith("differs") else EXIT_OK
-    from .campaign.executors import open_executor
-    from .campaign.report import report_files, summary_lines
-    from .campaign.results import load_rows
-    from .campaign.run import run_campaign
+    from codegen.study.campaign.executors import open_executor
+    from codegen.study.campaign.report import report_files, summary_lines
+    from codegen.study.campaign.results import load_rows
+    from codegen.study.campaign.run import run_campaign
 
     bar = _Progress("campaign")
     try:
@@ -163,17 +171,17 @@ def cmd_campaign(args) -> int:
 def cmd_tune(args) -> int:
     # Like compare: --config brings [requirements], [compare], [compare.spread]
     # and [tune]; the identified config the model the candidates are built from.
-    cfg = _load(args)
-    from .files import write_text_atomic
-    from .campaign.requirements import summary_line, verdict_markdown
-    from .tune import tune, tuned_config_text
-    from .campaign.validation import check_validation
+    cfg = load(args)
+    from codegen.base.files import write_text_atomic
+    from codegen.study.campaign.requirements import summary_line, verdict_markdown
+    from codegen.study.tune import tune, tuned_config_text
+    from codegen.study.campaign.validation import check_validation
 
     ident = args.identified or identified_path(args.config, cfg)
-    design = _load(args, ident)
+    design = load(args, ident)
     check_validation(cfg, design)
     out = args.out or ident
-    from .files import check_output
+    from codegen.base.files import check_output
 
     check_output(out, folder=False)
     bars: dict[str, _Progress] = {}
@@ -199,27 +207,27 @@ def cmd_tune(args) -> int:
 
 def cmd_compare(args) -> int:
     # The [requirements], [compare] and [compare.spread] of --config apply
-    # (see codegen.campaign.requirements); the identified config brings the controllers.
-    cfg = _load(args)
+    # (see codegen.study.campaign.requirements); the identified config brings the controllers.
+    cfg = load(args)
     import dataclasses
 
-    from .compare import check_options, compare, comparison_files, summary_text
-    from .files import write_files_atomic
-    from .campaign.requirements import (evaluate, failure_message, requirements_files, summary_line,
+    from codegen.study.compare import check_options, compare, comparison_files, summary_text
+    from codegen.base.files import write_files_atomic
+    from codegen.study.campaign.requirements import (evaluate, failure_message, requirements_files, summary_line,
                                         verdict_markdown)
-    from .campaign.validation import check_validation
+    from codegen.study.campaign.validation import check_validation
 
-    from .files import check_output
+    from codegen.base.files import check_output
 
     runs, scenario = check_options(cfg, args.runs, args.scenario)
     check_output(args.out, folder=True)
     ident = args.identified or identified_path(args.config, cfg)
     identified, skipped = None, None
     if args.identified is not None or ident.exists():
-        identified = _load(args, ident)
+        identified = load(args, ident)
     else:
         skipped = f"{ident} not found; run codegen identify"
-        _warn(f"physical simulator skipped: {skipped}")
+        warn(f"physical simulator skipped: {skipped}")
     # The validation runs on the physical plant when there is one; without
     # it only for --require, on the ARX model (its files are written then).
     validating = identified is not None or args.require
@@ -237,8 +245,8 @@ def cmd_compare(args) -> int:
     _warn_slow_design(dataclasses.replace(judged, requirements=cfg.requirements), f"{Path(judged.source).name}: ")
     files = comparison_files(comp, args.out)
     if args.mdf:
-        from .compare_traces import comparison_traces
-        from .mdf import mdf_bytes
+        from codegen.study.compare_traces import comparison_traces
+        from codegen.base.mdf import mdf_bytes
 
         files[Path(args.out) / "traces.mf4"] = mdf_bytes(comparison_traces(comp))
     report = None
@@ -263,18 +271,19 @@ def cmd_compare(args) -> int:
             return EXIT_FAIL
         for c in report.checks[report.configured]:
             if c.status in ("not run", "not checked"):
-                _warn(f"{c.name} was not checked ({c.status})")
+                warn(f"{c.name} was not checked ({c.status})")
     return EXIT_OK
 
 
 def cmd_can_bound(args) -> int:
     import tomllib
 
-    from .can import default_can_spec, delay_bounds, format_bounds, parse_can_table
-    from .inputs import read_text_strict
-    from .limits import limit
+    from codegen.base.canspec import default_can_spec, parse_can_table
+    from codegen.network.can_bounds import delay_bounds, format_bounds
+    from codegen.base.inputs import read_text_strict
+    from codegen.base.limits import limit
 
-    cfg = _load(args)
+    cfg = load(args)
     data = tomllib.loads(read_text_strict(args.config, limit("config file")))
     if "can" in data:
         spec = parse_can_table(data["can"], str(args.config), base_dir=Path(args.config).parent)
@@ -294,8 +303,8 @@ def cmd_can_bound(args) -> int:
 def cmd_can_c(args) -> int:
     # The message set and the loop's roles are can-bound's ([can] of --config, else the default);
     # the config's units and actuator limits are what the signals must carry.
-    cfg = _load(args)
-    from .canframes import DEFAULT_DBC, check_can_c, can_spec_of_config, load_loop_frames, write_can_c
+    cfg = load(args)
+    from codegen.network.can_frames import DEFAULT_DBC, check_can_c, can_spec_of_config, load_loop_frames, write_can_c
 
     spec = can_spec_of_config(args.config)
     dbc = args.dbc or spec.dbc or DEFAULT_DBC
@@ -315,13 +324,13 @@ def cmd_can_c(args) -> int:
     return EXIT_OK
 
 def cmd_build(args) -> int:
-    cfg = _load(args)  # before the heavy imports: a bad config fails fast
+    cfg = load(args)  # before the heavy imports: a bad config fails fast
     if args.numeric_type is not None:
         import dataclasses
 
         cfg = dataclasses.replace(cfg, codegen=dataclasses.replace(cfg.codegen, numeric_type=args.numeric_type))
-    from .build import build, check
-    from .files import check_output
+    from codegen.emit.build import build, check
+    from codegen.base.files import check_output
 
     if args.check:
         if not Path(args.out).is_dir():
@@ -345,9 +354,9 @@ def cmd_build(args) -> int:
 
 def _print_fixed_formats(cfg, all_variants: bool) -> None:
     """The derivation of every fixed-point variant's formats (also in its .c header comment)."""
-    from .build import typed_variants
-    from .delays import design_method
-    from .fixed_render import fixed_design
+    from codegen.emit.build import typed_variants
+    from codegen.design.methods import design_method
+    from codegen.design.fixed_formats import fixed_design
 
     for method, prefix, nt in typed_variants(cfg, all_variants):
         if nt == "fixed":
@@ -355,84 +364,16 @@ def _print_fixed_formats(cfg, all_variants: bool) -> None:
                 print(f"fixed point {prefix}: {line}")
 
 
-def cmd_verify(args) -> int:
-    from .limits import check_flag
-
-    cfg = _load(args)
-    if args.elf is not None or args.hex is not None:
-        return _verify_image(args, cfg)
-    if args.long < 0:
-        raise CodegenError(f"--long: must be >= 0 samples (got {args.long})")
-    check_flag("--long", args.long, "verify --long")
-    check_flag("--batch", args.batch, "verify --batch")
-    if args.batch < 0:
-        raise CodegenError(f"--batch: must be >= 0 instances (got {args.batch})")
-    from .files import check_output
-
-    check_output(args.out, folder=True)
-    from verify.report import report_files, summary_table
-    from verify.suite import verify_c_dir
-
-    from .files import write_files_atomic
-
-    if args.long < 100_000:
-        _warn(f"--long {args.long}: the long run is shorter than the 100,000 samples the verification asks for")
-    targets = None if args.target is None else tuple(t.strip() for t in args.target.split(",") if t.strip())
-    if targets == ():
-        raise CodegenError(f"--target: names no target (got {args.target!r})")
-    rep = verify_c_dir(cfg, args.c_dir, arm=args.arm, long_n=args.long, update_golden=args.update_golden,
-                       targets=targets, static=args.static == "on", traces=args.mdf, batch=args.batch)
-    if args.static == "off":
-        rep.notes.append("static rules and proof not run (--static off)")
-    sys.stdout.write(summary_table(rep))
-    files = report_files(rep, args.out)
-    if args.mdf:
-        from verify.traces import sil_traces
-
-        from .mdf import mdf_bytes
-
-        groups = [g for v in rep.variants for g in sil_traces(v.variant.prefix, v.traces, cfg.T,
-                                                               cfg.model.y_unit, cfg.model.u_unit)]
-        files[Path(args.out) / "traces.mf4"] = mdf_bytes(groups)
-    write_files_atomic(files)
-    print(f"wrote {', '.join(str(p) for p in files)}")
-    return EXIT_OK if rep.ok else EXIT_FAIL
-
-
-def _verify_image(args, cfg) -> int:
-    # Image mode: the table of a linked or flashed image against the design; no SIL run.
-    from verify.image import check_image, image_markdown
-
-    from .files import write_files_atomic
-
-    address = None
-    if args.table_address is not None:
-        try:
-            address = int(args.table_address, 0)
-        except ValueError:
-            raise CodegenError(f"--table-address: not an integer address (got {args.table_address!r})") from None
-    if args.hex is not None:
-        rep = check_image(cfg, args.hex, table_address=address, elf_for_address=args.elf)
-    else:
-        rep = check_image(cfg, args.elf)
-    text = image_markdown(rep)
-    sys.stdout.write(text)
-    out = Path(args.out) / "image_report.md"
-    write_files_atomic({out: text})
-    print(f"wrote {out}")
-    return EXIT_OK if rep.ok else EXIT_FAIL
-
-
 def cmd_a2l(args) -> int:
-    cfg = _load(args)  # before the heavy imports: a bad config fails fast
-    from .a2l import a2l_file, default_out
-    from .files import write_text_atomic
+    cfg = load(args)  # before the heavy imports: a bad config fails fast
+    from codegen.emit.a2l import a2l_file, default_out
+    from codegen.base.files import write_text_atomic
 
     out = args.out or default_out(cfg)
     res = a2l_file(cfg, args.elf, instance=args.instance, outputs=args.outputs, name=Path(out).name)
     write_text_atomic(out, res.text)
     for note in res.notes:
-        _warn(note)
+        warn(note)
     where = ("placeholder addresses (0)" if res.placeholder
              else f"addresses from {args.elf} ({res.byte_order}-endian), table at 0x{res.table_address:08x}")
     print(f"wrote {out}: {res.characteristics} characteristics, {res.measurements} measurements "
@@ -546,35 +487,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="C path of the step's outputs, e.g. task.last; '' leaves them out (default: as --instance "
                         "for <prefix>_out_t, else task.last)")
 
-    p = add("verify", cmd_verify, "verify the generated C bit for bit against the design in closed loop")
-    p.add_argument("--c-dir", type=Path, default=Path("generated_c"),
-                   help="folder of the generated C to verify (default: generated_c)")
-    p.add_argument("--out", type=Path, default=Path("verify_report"),
-                   help="report folder (default: verify_report)")
-    p.add_argument("--arm", choices=("auto", "require", "off"), default="auto",
-                   help="replay on ARM under qemu-arm: when installed (default), required, or not at all")
-    p.add_argument("--long", type=int, default=100_000, metavar="N",
-                   help="samples of the long run (default: 100000)")
-    p.add_argument("--batch", type=int, default=0, metavar="M",
-                   help="also run every scenario over M network seeds, M instances of the C per call against "
-                        "the array twin (float variants; default 0: not run)")
-    p.add_argument("--target", default=None, metavar="LIST",
-                   help="where the C runs besides the host: comma-separated among armv7, cortex-m4f, cortex-m7, "
-                        "cortex-m3, cortex-m0 (default: all; --arm says whether missing tools skip or fail)")
-    p.add_argument("--update-golden", action="store_true",
-                   help="rewrite verify/golden/ from this run when every check passes")
-    p.add_argument("--mdf", action="store_true",
-                   help="also write traces.mf4 (ASAM MDF 4.10): every SIL run's inputs, the C's outputs, the plant")
-    p.add_argument("--static", choices=("on", "off"), default="on",
-                   help="MISRA C:2012, clang-tidy, gcc -fanalyzer and the Frama-C proof of the folder (default: "
-                        "on; off skips them for quick iterations)")
-    p.add_argument("--elf", type=Path, default=None, metavar="FIRMWARE.elf",
-                   help="image mode: compare the gain table in this linked image with the design, bit for bit "
-                        "(no SIL run); with --hex, only the table's address is taken from it")
-    p.add_argument("--hex", type=Path, default=None, metavar="FILE",
-                   help="image mode: an Intel HEX or S-record file of the calibration area (as INCA/CANape write it)")
-    p.add_argument("--table-address", default=None, metavar="ADDR",
-                   help="where the table starts in --hex (default: the --elf symbol, else the file's lowest address)")
+    # Commands of other installed packages (the verifier's `verify`): the library never imports them.
+    for entry in sorted(entry_points(group=COMMAND_GROUP), key=lambda e: e.name):
+        entry.load()(add)
     return parser
 
 
@@ -612,7 +527,7 @@ def _one_line(exc: BaseException) -> str:
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
-    _warn(" ".join(str(message).split()))
+    warn(" ".join(str(message).split()))
 
 
 if __name__ == "__main__":  # pragma: no cover

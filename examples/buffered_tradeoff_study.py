@@ -18,14 +18,15 @@ from pathlib import Path
 import numpy as np
 from scipy.signal import lfilter
 
-from codegen.closedloop import PhysicalPlant
-from codegen.compare import make_scenario, run_batch, step_metrics
-from codegen.config import load_config
-from codegen.delays import design_method, gpc_controller
-from codegen.network import realise
-from codegen.plant import PlantModel
-from codegen.simulator import Simulator
-from codegen.tune import Candidate, apply_candidate
+from codegen.study.closedloop import PhysicalPlant
+from codegen.study.compare import make_scenario, run_batch, step_metrics
+from codegen.base.config import load_config
+from codegen.design.methods import design_method
+from codegen.law.gpc import gpc_controller
+from codegen.network.links import realise
+from codegen.model.plant import PlantModel
+from codegen.model.simulator import Simulator
+from codegen.study.tune import Candidate, apply_candidate
 
 ROOT = Path(__file__).resolve().parents[1]
 DESIGNS = [  # (hc, hp − d, λ, root, order, d − d_b)

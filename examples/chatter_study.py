@@ -7,9 +7,9 @@ import sys
 
 import numpy as np
 
-from codegen.config import load_config
-from codegen.plant import PlantModel
-from codegen.simulator import Simulator
+from codegen.base.config import load_config
+from codegen.model.plant import PlantModel
+from codegen.model.simulator import Simulator
 
 cfg = load_config(sys.argv[1] if len(sys.argv) > 1 else "configs/dq250.toml")
 plant = PlantModel(cfg.plant)

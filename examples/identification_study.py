@@ -9,9 +9,9 @@ import sys
 
 import numpy as np
 
-from codegen.config import load_config
-from codegen.identify import identify_from_config
-from codegen.plant import PlantModel
+from codegen.base.config import load_config
+from codegen.model.identification import identify_from_config
+from codegen.model.plant import PlantModel
 
 cfg = load_config(sys.argv[1] if len(sys.argv) > 1 else "configs/dq250.toml")
 plant = PlantModel(cfg.plant)

@@ -6,14 +6,14 @@ the worst overshoot as a fraction of the step (negative: never reached) and the 
 samples at a voltage limit. Designs are not stability-checked here: the loop shows it.
 """
 import numpy as np, dataclasses, itertools
-from codegen.closedloop import paper_design
-from codegen.config import load_config
-from codegen.closedloop import *
-from codegen.network import realise
-from codegen.delays import design_method
-from codegen.controllers import GpcController
-from codegen.simulator import Simulator
-from codegen.plant import PlantModel
+from codegen.study.closedloop import paper_design
+from codegen.base.config import load_config
+from codegen.study.closedloop import *
+from codegen.network.links import realise
+from codegen.design.methods import design_method
+from codegen.law.gpc import GpcController
+from codegen.model.simulator import Simulator
+from codegen.model.plant import PlantModel
 # The paper's settings of the identified model (the shipped config is the tuned design).
 cfg0=paper_design(load_config('configs/dq250_identified.toml'))
 sim=Simulator(PlantModel(cfg0.plant),cfg0.T)

@@ -8,8 +8,8 @@ import sys
 
 import numpy as np
 
-from codegen.config import load_config
-from codegen.gpc import DesignError, closed_loop_arx, design_delay
+from codegen.base.config import load_config
+from codegen.design.gpc import DesignError, closed_loop_arx, design_delay
 
 cfg = load_config(sys.argv[1] if len(sys.argv) > 1 else "configs/dq250.toml")
 A, B, g = cfg.model.A, cfg.model.B, cfg.gpc

@@ -28,8 +28,8 @@ nothing tuned per seed:
      without any delay* (10-90 % rise 667 ms), so no delay handling can make
      it fast; hp = d + 78 is the sweep's setting whose nominal design is fast
      (rise 27 ms) without overshoot.
-   λ is always the project's rule (codegen.tuning.smallest_lambda_without_overshoot,
-   with the compare step and the actuator room, as codegen.identify uses it):
+   λ is always the project's rule (codegen.design.lambda_rule.smallest_lambda_without_overshoot,
+   with the compare step and the actuator room, as codegen.model.identification uses it):
    over d = 0..12 for the paper's methods, over d = d_ca for gpc_ts.
    ``*_lam5`` rows use λ = 5 instead (stated, not the rule: see ROBUST_LAM).
    ``*_no_net`` rows run the same controller without network delay: the
@@ -50,15 +50,16 @@ import time
 
 import numpy as np
 
-from codegen.closedloop import ArxPlant, PhysicalPlant, make_controllers, paper_design, run_closed_loop
-from codegen.config import load_config
-from codegen.controllers import GpcController, RstTable
-from codegen.delays import design_method
-from codegen.gpc import design_delay
-from codegen.network import Realisation, realise
-from codegen.plant import PlantModel
-from codegen.simulator import Simulator
-from codegen.tuning import smallest_lambda_without_overshoot
+from codegen.study.closedloop import ArxPlant, PhysicalPlant, make_controllers, paper_design, run_closed_loop
+from codegen.base.config import load_config
+from codegen.law.gpc import GpcController
+from codegen.design.rst_table import RstTable
+from codegen.design.methods import design_method
+from codegen.design.gpc import design_delay
+from codegen.network.links import Realisation, realise
+from codegen.model.plant import PlantModel
+from codegen.model.simulator import Simulator
+from codegen.design.lambda_rule import smallest_lambda_without_overshoot
 
 SEEDS = range(1, 21)
 DURATION = 0.4  # s
@@ -143,7 +144,7 @@ def rule_lambda(cfg, d_values, hc: int, hp_after: int) -> float:
 
 
 def paper_methods(cfg, suffix: str = "") -> dict:
-    """gpc_average and gpc_scheduled built as codegen.closedloop.make_controllers builds them."""
+    """gpc_average and gpc_scheduled built as codegen.study.closedloop.make_controllers builds them."""
     g, a = cfg.gpc, cfg.actuator
     common = dict(u_min=a.u_min, u_max=a.u_max, window=g.schedule_window, tau_source=g.schedule_tau,
                   d_min=g.d_min, d_max=g.d_max)

@@ -1,4 +1,4 @@
-"""Tests of codegen.a2l (``codegen a2l``): the A2L of a Cortex-M4F link of examples/ecu_task, checked by others.
+"""Tests of codegen.emit.a2l (``codegen a2l``): the A2L of a Cortex-M4F link of examples/ecu_task, checked by others.
 
 The writer reads the image with pyelftools. Everything it writes is checked here by other
 implementations: pya2l (a Go parser) and a2ltool (Rust) parse and check the file; binutils
@@ -19,9 +19,9 @@ from pathlib import Path
 
 import pytest
 
-from codegen.build import build
+from codegen.emit.build import build
 from codegen.cli import main
-from codegen.config import load_config
+from codegen.base.config import load_config
 from tools import need_tool
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -1,4 +1,4 @@
-"""Tests for verify.arm: the generated C on ARMv7-A under qemu-arm equals the twin bit for bit, and its Cortex-M4F report."""
+"""Tests for verify.targets.arm: the generated C on ARMv7-A under qemu-arm equals the twin bit for bit, and its Cortex-M4F report."""
 
 from __future__ import annotations
 
@@ -11,19 +11,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from codegen.build import render_files
-from codegen.config import load_config
-from codegen.controllers import (
+from codegen.emit.build import render_files
+from codegen.base.config import load_config
+from codegen.law.gpc import (
     STATUS_DELAY_CLAMPED,
     STATUS_MEASUREMENT_MISSING,
     STATUS_NONFINITE_INPUT,
     STATUS_SATURATED,
     GpcController,
 )
-from codegen.delays import design_method
-from codegen.render import c_real_literal
-from verify import arm
-from verify.cbuild import CBuildError
+from codegen.design.methods import design_method
+from codegen.emit.context import c_real_literal
+from verify.targets import arm
+from verify.binding.cbuild import CBuildError
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "dq250.toml"

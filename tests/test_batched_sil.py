@@ -1,4 +1,4 @@
-"""Tests for verify.batched and codegen.batch_twin: M instances of the real C per call, bit for bit the scalar SIL.
+"""Tests for verify.sil.batched and codegen.law.gpc_batch: M instances of the real C per call, bit for bit the scalar SIL.
 
 Every method in both real types is compiled (gcc, cffi) with the batch
 runner; a batch of M instances over M network seeds must agree with the
@@ -19,11 +19,12 @@ import numpy as np
 import pytest
 from tools import need_tool
 
-from codegen.batch_twin import BatchGpcController
-from codegen.build import render_files
-from codegen.config import load_config
-from codegen.delays import METHODS, design_method, gpc_controller
-from verify.batched import (
+from codegen.law.gpc_batch import BatchGpcController
+from codegen.emit.build import render_files
+from codegen.base.config import load_config
+from codegen.design.methods import METHODS, design_method
+from codegen.law.gpc import gpc_controller
+from verify.sil.batched import (
     BatchBinding,
     build_batch_module,
     run_sil_batch,
@@ -31,9 +32,9 @@ from verify.batched import (
     verify_batched,
     with_networks,
 )
-from verify.scenarios import default_scenarios
-from verify.sil import make_plant, run_sil
-from verify.twin import detect_variants, make_twin
+from verify.sil.scenarios import default_scenarios
+from verify.sil.loop import make_plant, run_sil
+from verify.binding.twin import detect_variants, make_twin
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "configs" / "dq250.toml"
@@ -215,8 +216,8 @@ def test_one_instance_is_the_scalar_run(variants):
 
 
 def test_a_module_without_the_runner_or_a_fixed_point_variant_is_refused(variants):
-    from verify.cbuild import build_module
-    from verify.twin import VerifyError
+    from verify.binding.cbuild import build_module
+    from verify.binding.twin import VerifyError
 
     _, v = variants[("gain_scheduled", "float32")]
     plain = build_module(v.c_dir, build_root=BUILD_ROOT)
@@ -227,7 +228,7 @@ def test_a_module_without_the_runner_or_a_fixed_point_variant_is_refused(variant
 
 
 def test_scenarios_of_different_lengths_are_refused(variants):
-    from verify.twin import VerifyError
+    from verify.binding.twin import VerifyError
 
     cfg = _cfg(PAPER)
     bb, v = variants[("average", "float32")]

@@ -1,4 +1,4 @@
-"""Tests for codegen.build and `codegen build`: strict compiles, atomic writes, the drift check."""
+"""Tests for codegen.emit.build and `codegen build`: strict compiles, atomic writes, the drift check."""
 
 from __future__ import annotations
 
@@ -12,11 +12,12 @@ from pathlib import Path
 import pytest
 from tools import need_tool
 
-import codegen.build as build_mod
-from codegen.build import build, check, render_all, variants
+import codegen.emit.build as build_mod
+from codegen.emit.build import build, check, render_all, variants
 from codegen.cli import main
-from codegen.config import load_config
-from codegen.render import RenderError, render_variant
+from codegen.base.config import load_config
+from codegen.base.cnames import RenderError
+from codegen.emit.context import render_variant
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "dq250.toml"

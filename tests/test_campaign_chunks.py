@@ -1,4 +1,4 @@
-"""Tests of codegen.campaign.chunks and codegen.campaign.plan: every column equals the scalar closed loop bit for bit."""
+"""Tests of codegen.study.campaign.chunks and codegen.study.campaign.plan: every column equals the scalar closed loop bit for bit."""
 
 from __future__ import annotations
 
@@ -9,15 +9,15 @@ import pytest
 
 from test_campaign_spec import write_spec
 
-from codegen.campaign.chunks import ColumnPlants, run_chunk, run_columns, simulate_cells, simulator_of
-from codegen.campaign.draws import draw, plant_of
-from codegen.campaign.plan import campaign_digest, make_plan
-from codegen.campaign.spec import load_spec
-from codegen.closedloop import PhysicalPlant, run_closed_loop
-from codegen.compare import _run_links, _stack_links, _zero_net
-from codegen.network import realise
-from codegen.plant import PlantModel
-from codegen.simulator import Simulator
+from codegen.study.campaign.chunks import ColumnPlants, run_chunk, run_columns, simulate_cells, simulator_of
+from codegen.study.campaign.draws import draw, plant_of
+from codegen.study.campaign.plan import campaign_digest, make_plan
+from codegen.study.campaign.spec import load_spec
+from codegen.study.closedloop import PhysicalPlant, run_closed_loop
+from codegen.study.compare import _run_links, _stack_links, _zero_net
+from codegen.network.links import realise
+from codegen.model.plant import PlantModel
+from codegen.model.simulator import Simulator
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +38,7 @@ _SIMS: dict = {}
 
 
 def scalar_run(plan, v, c, j, run, nudge_y0: bool = False):
-    """The run as codegen.closedloop.run_closed_loop steps it: its own simulator, controller, network."""
+    """The run as codegen.study.closedloop.run_closed_loop steps it: its own simulator, controller, network."""
     spec = plan.spec
     vals = draw(spec.parameters, spec.base.plant, spec.seed, run)
     if vals not in _SIMS:

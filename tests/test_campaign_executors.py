@@ -1,4 +1,4 @@
-"""Tests of codegen.campaign.executors, .run and .results: the same files on every executor, resumable, atomic.
+"""Tests of codegen.study.campaign.executors, .run and .results: the same files on every executor, resumable, atomic.
 
 The Dask test starts a real ``dask.distributed.LocalCluster`` of 2 worker
 processes (one thread each) on the loopback interface without a
@@ -17,11 +17,11 @@ import pytest
 
 from test_campaign_spec import write_spec
 
-from codegen.campaign.executors import ChunkExecutor, InlineExecutor, open_executor
-from codegen.campaign.plan import make_plan
-from codegen.campaign.results import MANIFEST, chunk_path, load_rows, read_chunk, valid_chunks
-from codegen.campaign.run import CampaignError, run_campaign
-from codegen.campaign.spec import load_spec
+from codegen.study.campaign.executors import ChunkExecutor, InlineExecutor, open_executor
+from codegen.study.campaign.plan import make_plan
+from codegen.study.campaign.results import MANIFEST, chunk_path, load_rows, read_chunk, valid_chunks
+from codegen.study.campaign.run import CampaignError, run_campaign
+from codegen.study.campaign.spec import load_spec
 
 
 @pytest.fixture(scope="module")

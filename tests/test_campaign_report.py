@@ -1,4 +1,4 @@
-"""Tests of codegen.campaign.report and .replay, and of `codegen campaign` end to end."""
+"""Tests of codegen.study.campaign.report and .replay, and of `codegen campaign` end to end."""
 
 from __future__ import annotations
 
@@ -12,12 +12,12 @@ import pytest
 
 from test_campaign_spec import tiny_doc, write_spec
 
-from codegen.campaign.plan import make_plan
-from codegen.campaign.replay import parse_run_id, replay
-from codegen.campaign.report import REQUIREMENTS, judge_rows, summary_csv
-from codegen.campaign.results import load_rows
-from codegen.campaign.run import CampaignError
-from codegen.campaign.spec import load_spec
+from codegen.study.campaign.plan import make_plan
+from codegen.study.campaign.replay import parse_run_id, replay
+from codegen.study.campaign.report import REQUIREMENTS, judge_rows, summary_csv
+from codegen.study.campaign.results import load_rows
+from codegen.study.campaign.run import CampaignError
+from codegen.study.campaign.spec import load_spec
 from codegen.cli import main
 
 

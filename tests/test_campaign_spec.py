@@ -1,4 +1,4 @@
-"""Tests of codegen.campaign.spec and codegen.campaign.draws: the spec's checks, its bounds, the seeded draws."""
+"""Tests of codegen.study.campaign.spec and codegen.study.campaign.draws: the spec's checks, its bounds, the seeded draws."""
 
 from __future__ import annotations
 
@@ -11,13 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from codegen.campaign.draws import draw, plant_of
-from codegen.campaign.executors import check_options
-from codegen.campaign.spec import Distribution, SpecError, load_spec, parse_spec
-from codegen.campaign.spread import spread_base
+from codegen.study.campaign.draws import draw, plant_of
+from codegen.study.campaign.executors import check_options
+from codegen.study.campaign.spec import Distribution, SpecError, load_spec, parse_spec
+from codegen.study.campaign.spread import spread_base
 from codegen.cli import main
-from codegen.config import ConfigError, PlantParams
-from codegen.errors import CodegenError
+from codegen.base.config import ConfigError, PlantParams
+from codegen.base.errors import CodegenError
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,4 +1,4 @@
-"""Tests of codegen.can: eq. (12), the Davis et al. (2007) RTA, DBC loading and table validation."""
+"""Tests of codegen.network.can_bounds: eq. (12), the Davis et al. (2007) RTA, DBC loading and table validation."""
 
 from __future__ import annotations
 
@@ -10,21 +10,23 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from codegen import can
-from codegen.can import (
+from codegen.network import can_bounds as can
+from codegen.base.canspec import (
     CanError,
     CanMessage,
     CanSpec,
-    delay_bounds,
-    format_bounds,
     frame_bits,
     load_dbc,
+    parse_can_table,
+    transmission_time,
+)
+from codegen.network.can_bounds import (
+    delay_bounds,
+    format_bounds,
     paper_bound,
     paper_bounds,
-    parse_can_table,
     response_times,
     to_samples,
-    transmission_time,
 )
 
 DATA = Path(__file__).parent / "data"

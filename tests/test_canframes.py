@@ -1,4 +1,4 @@
-"""Tests of codegen.canframes and the CAN frames of examples/ecu_task: the DBC, the cantools C, its twin, the loop."""
+"""Tests of codegen.network.can_frames and the CAN frames of examples/ecu_task: the DBC, the cantools C, its twin, the loop."""
 
 from __future__ import annotations
 
@@ -17,8 +17,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from codegen.can import default_can_spec, delay_bounds, load_dbc, parse_can_table
-from codegen.canframes import (
+from codegen.base.canspec import default_can_spec, load_dbc, parse_can_table
+from codegen.network.can_bounds import delay_bounds
+from codegen.network.can_frames import (
     CanFramesError,
     check_can_c,
     f32_of_decimal,
@@ -27,7 +28,7 @@ from codegen.canframes import (
     write_can_c,
 )
 from codegen.cli import main
-from codegen.config import load_config
+from codegen.base.config import load_config
 from tools import need_tool
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -1,4 +1,4 @@
-"""Tests for verify.cbuild: cdef from the header, the cached cffi build, and bit-exact agreement with GpcController."""
+"""Tests for verify.binding.cbuild: cdef from the header, the cached cffi build, and bit-exact agreement with GpcController."""
 
 from __future__ import annotations
 
@@ -13,13 +13,14 @@ import numpy as np
 import pytest
 from tools import need_tool
 
-from codegen.build import render_all
-from codegen.config import load_config
-from codegen.controllers import GpcController
-from codegen.delays import design_method, gpc_controller
-from codegen.render import VARIANT_SUFFIXES, c_real_literal
-from verify.cbuild import CBuildError, build_module, cdef_from_header
-from verify.twin import CBinding, compare_steps
+from codegen.emit.build import render_all
+from codegen.base.config import load_config
+from codegen.law.gpc import GpcController
+from codegen.design.methods import design_method
+from codegen.law.gpc import gpc_controller
+from codegen.emit.context import VARIANT_SUFFIXES, c_real_literal
+from verify.binding.cbuild import CBuildError, build_module, cdef_from_header
+from verify.binding.twin import CBinding, compare_steps
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "dq250.toml"
@@ -90,7 +91,7 @@ def _inputs(numeric_type: str, n: int, seed: int):
 def compare(lib, ffi, prefix: str, twin: GpcController, numeric_type: str, inputs, u0=0.0, y0=0.0):
     """Step C and twin on the same inputs; the first difference as a message, or None.
 
-    The comparison itself is verify.twin.compare_steps (u as raw bits,
+    The comparison itself is verify.binding.twin.compare_steps (u as raw bits,
     status, row and delay as integers, every state field, reals as bits).
     """
     class _Module:  # the (ffi, lib) pair CBinding takes

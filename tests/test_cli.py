@@ -122,8 +122,8 @@ def test_simulate_bad_csv_is_one_line_and_writes_nothing(tmp_path):
 
 
 def test_the_identified_config_is_found_next_to_the_config_by_one_rule(tmp_path):
-    """identify --out, compare and tune share codegen.config.identified_path."""
-    from codegen.config import identified_path, load_config, parse_config
+    """identify --out, compare and tune share codegen.base.config.identified_path."""
+    from codegen.base.config import identified_path, load_config, parse_config
 
     cfg = load_config(ROOT / "configs" / "dq250.toml")
     assert identified_path(ROOT / "configs" / "dq250.toml", cfg) == ROOT / "configs" / "dq250_identified.toml"

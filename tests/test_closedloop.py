@@ -1,4 +1,4 @@
-"""Tests for codegen.closedloop: plants, the six controllers of a config and the networked sample loop."""
+"""Tests for codegen.study.closedloop: plants, the six controllers of a config and the networked sample loop."""
 
 from __future__ import annotations
 
@@ -8,18 +8,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from codegen.closedloop import (
+from codegen.study.closedloop import (
     CONTROLLER_NAMES,
     ArxPlant,
     PhysicalPlant,
     make_controllers,
     run_closed_loop,
 )
-from codegen.config import load_config
-from codegen.controllers import GpcController, PiController, RstTable, SmithPredictor
-from codegen.delays import design_method
-from codegen.gpc import closed_loop_arx
-from codegen.network import NetworkSpec, Realisation, realise
+from codegen.base.config import load_config
+from codegen.law.gpc import GpcController
+from codegen.law.baselines import PiController, SmithPredictor
+from codegen.design.rst_table import RstTable
+from codegen.design.methods import design_method
+from codegen.design.gpc import closed_loop_arx
+from codegen.base.netspec import NetworkSpec
+from codegen.network.links import Realisation, realise
 
 CFG = load_config(Path(__file__).resolve().parents[1] / "configs/dq250.toml")
 A, B = CFG.model.A, CFG.model.B
@@ -114,8 +117,8 @@ def test_every_controller_reaches_the_setpoint_on_the_model(ctrls):
 
 
 def test_physical_plant_rests_at_its_operating_point_and_charges_on_a_step():
-    from codegen.plant import PlantModel
-    from codegen.simulator import Simulator
+    from codegen.model.plant import PlantModel
+    from codegen.model.simulator import Simulator
 
     sim = Simulator(PlantModel(CFG.plant), CFG.T)
     p = PhysicalPlant(sim, 0.08)

@@ -1,4 +1,4 @@
-"""Tests for codegen.compare and ``codegen compare``: scenarios, metrics, the batch loop, files and bad input."""
+"""Tests for codegen.study.compare and ``codegen compare``: scenarios, metrics, the batch loop, files and bad input."""
 
 from __future__ import annotations
 
@@ -12,14 +12,15 @@ import numpy as np
 import pytest
 
 from codegen.cli import main
-from codegen.closedloop import (
+from codegen.study.closedloop import (
     CONTROLLER_NAMES,
     ArxPlant,
     PhysicalPlant,
     make_controllers,
     run_closed_loop,
 )
-from codegen.compare import (
+from codegen.study.compare_figures import moving_average_delay
+from codegen.study.compare import (
     METRICS,
     CompareError,
     check_options,
@@ -27,15 +28,14 @@ from codegen.compare import (
     make_scenario,
     metrics_csv,
     metrics_markdown,
-    moving_average_delay,
     run_batch,
     run_metrics,
     step_metrics,
 )
-from codegen.config import ModelSpec, config_to_toml, load_config
-from codegen.controllers import GpcController
-from codegen.delays import design_method
-from codegen.network import realise
+from codegen.base.config import ModelSpec, config_to_toml, load_config
+from codegen.law.gpc import GpcController
+from codegen.design.methods import design_method
+from codegen.network.links import realise
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT / "configs/dq250.toml"
@@ -68,8 +68,8 @@ def phys():
 
 def physical_design(cfg):
     """A stand-in for the identified design: the paper's A with B scaled to the simulator's DC gain."""
-    from codegen.plant import PlantModel
-    from codegen.simulator import Simulator
+    from codegen.model.plant import PlantModel
+    from codegen.model.simulator import Simulator
 
     sim = Simulator(PlantModel(cfg.plant), cfg.T)
     x0, x1 = float(sim.initial_state(0.08)[7]), float(sim.initial_state(0.085)[7])
@@ -163,8 +163,8 @@ def test_batch_loop_equals_the_scalar_loop_bit_for_bit_on_the_model(both_rules):
 
 
 def test_batch_loop_equals_the_scalar_loop_on_the_simulator(both_rules, phys):
-    from codegen.plant import PlantModel
-    from codegen.simulator import Simulator
+    from codegen.model.plant import PlantModel
+    from codegen.model.simulator import Simulator
 
     sim = Simulator(PlantModel(CFG.plant), CFG.T)
     y0 = float(sim.initial_state(0.08)[7])
@@ -325,7 +325,7 @@ messages = [
 
 
 def test_the_other_tau_rule_controller_has_the_same_gains():
-    from codegen.compare import _controllers
+    from codegen.study.compare import _controllers
 
     ctrls, alt = _controllers(CFG)
     age = dataclasses.replace(CFG, gpc=dataclasses.replace(CFG.gpc, schedule_tau="age"))

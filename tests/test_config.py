@@ -5,13 +5,8 @@ from pathlib import Path
 
 import pytest
 
-from codegen.config import (
-    ConfigError,
-    check_c_identifier,
-    config_to_toml,
-    load_config,
-    parse_config,
-)
+from codegen.base.config import ConfigError, config_to_toml, load_config, parse_config
+from codegen.base.cnames import check_c_identifier
 from tools import design_doc
 
 ROOT = Path(__file__).resolve().parents[1]

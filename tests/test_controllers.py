@@ -1,4 +1,4 @@
-"""Tests for codegen.controllers: the scheduling index rule, the RST step, PI and the Smith predictor."""
+"""Tests for codegen.law.gpc: the scheduling index rule, the RST step, PI and the Smith predictor."""
 
 from __future__ import annotations
 
@@ -11,22 +11,21 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from codegen.closedloop import ArxPlant, make_controllers, pi_tuning, run_closed_loop
-from codegen.config import load_config
-from codegen.controllers import (
+from codegen.study.closedloop import ArxPlant, make_controllers, pi_tuning, run_closed_loop
+from codegen.base.config import load_config
+from codegen.law.gpc import (
     STATUS_DELAY_CLAMPED,
     STATUS_MEASUREMENT_MISSING,
     STATUS_NONFINITE_INPUT,
     STATUS_SATURATED,
     DelayWindow,
     GpcController,
-    PiController,
-    RstTable,
-    SmithPredictor,
-    round_half_up_ratio,
 )
-from codegen.delays import design_method
-from codegen.network import NetworkSpec, realise
+from codegen.law.baselines import PiController, SmithPredictor
+from codegen.design.rst_table import RstTable, round_half_up_ratio
+from codegen.design.methods import design_method
+from codegen.base.netspec import NetworkSpec
+from codegen.network.links import realise
 
 CFG = load_config(Path(__file__).resolve().parents[1] / "configs/dq250.toml")
 A, B = CFG.model.A, CFG.model.B

@@ -1,4 +1,4 @@
-"""Tests for verify.coverage: rows and coefficients observed by the vectors, and the faults that coverage now catches."""
+"""Tests for verify.coverage.tables: rows and coefficients observed by the vectors, and the faults that coverage now catches."""
 
 from __future__ import annotations
 
@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from tools import need_tool
 
-from codegen.build import render_files
-from codegen.config import load_config
-from codegen.delays import design_method
-from codegen.render import c_real_literal
-from verify.coverage import Recorded, table_coverage
+from codegen.emit.build import render_files
+from codegen.base.config import load_config
+from codegen.design.methods import design_method
+from codegen.emit.context import c_real_literal
+from verify.coverage.tables import Recorded, table_coverage
 from verify.suite import verify_c_dir
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -56,10 +56,10 @@ def _replace_in_row(d: Path, row: int, old: float, new: float) -> None:
 def test_the_closed_loops_alone_leave_rows_and_coefficients_unobserved_and_say_which():
     """The measurement itself: without the directed vectors the report names what is missing."""
     need_tool("cc")
-    from verify.cbuild import build_module
-    from verify.scenarios import default_scenarios
-    from verify.sil import make_plant, run_sil
-    from verify.twin import CBinding, make_twin
+    from verify.binding.cbuild import build_module
+    from verify.sil.scenarios import default_scenarios
+    from verify.sil.loop import make_plant, run_sil
+    from verify.binding.twin import CBinding, make_twin
 
     b = CBinding(build_module(ROOT / "generated_c", build_root=BUILD_ROOT), "clutch_gpc", "float32")
     twin = make_twin(CFG, "gain_scheduled", "float32")

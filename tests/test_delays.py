@@ -1,4 +1,4 @@
-"""Tests for codegen.delays: the average-delay, identification (B̃) and gain-scheduling designs."""
+"""Tests for codegen.design.methods: the average-delay, identification (B̃) and gain-scheduling designs."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from codegen.config import load_config
-from codegen.delays import (
+from codegen.base.config import load_config
+from codegen.design.methods import (
     METHODS,
     PAPER_METHODS,
     average_delay,
@@ -21,7 +21,7 @@ from codegen.delays import (
     design_method,
     design_methods,
 )
-from codegen.gpc import design_delay
+from codegen.design.gpc import design_delay
 
 CFG = load_config(Path(__file__).resolve().parents[1] / "configs/dq250.toml")
 A, B = CFG.model.A, CFG.model.B

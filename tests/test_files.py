@@ -1,4 +1,4 @@
-"""Tests of codegen.files: an output set is replaced whole or not at all, under kills and failed writes."""
+"""Tests of codegen.base.files: an output set is replaced whole or not at all, under kills and failed writes."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from codegen import files
-from codegen.files import OutputError, write_files_atomic, write_folder_atomic
+from codegen.base import files
+from codegen.base.files import OutputError, write_files_atomic, write_folder_atomic
 
 ROOT = Path(__file__).resolve().parents[1]
 N_FILES = 12
@@ -121,7 +121,7 @@ def test_the_current_folder_is_not_replaced(tmp_path, monkeypatch):
 _CHILD = r"""
 import os, sys, time
 from pathlib import Path
-import codegen.files as files
+import codegen.base.files as files
 out, slow, mode = Path(sys.argv[1]), float(sys.argv[2]), sys.argv[3]
 real_fsync, real_rename = os.fsync, os.rename
 def slow_fsync(fd):

@@ -14,15 +14,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from codegen.build import render_files, typed_variants
-from codegen.config import ConfigError, load_config
-from codegen.delays import design_method
-from codegen.fixed import FixedError, derive_formats, div_round, rescale, signal_ranges
-from codegen.fixed_render import fixed_design
-from verify.cbuild import build_module
-from verify.scenarios import default_scenarios
-from verify.sil import make_plant, run_sil
-from verify.twin import CBinding, detect_variants, interface_problems, make_twin
+from codegen.emit.build import render_files, typed_variants
+from codegen.base.config import ConfigError, load_config
+from codegen.design.methods import design_method
+from codegen.design.fixed_formats import FixedError, derive_formats, div_round, rescale, signal_ranges
+from codegen.design.fixed_formats import fixed_design
+from verify.binding.cbuild import build_module
+from verify.sil.scenarios import default_scenarios
+from verify.sil.loop import make_plant, run_sil
+from verify.binding.twin import CBinding, detect_variants, interface_problems, make_twin
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "dq250.toml"

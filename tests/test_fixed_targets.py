@@ -1,5 +1,5 @@
 """Tests for the fixed-point variant on the targets: ARMv7 (qemu-user) and the Cortex-M PIL bit-exact with the
-integer twin, integer code only on a Cortex-M0+ (verify.objects), and a one-count fault caught.
+integer twin, integer code only on a Cortex-M0+ (verify.coverage.objects), and a one-count fault caught.
 
 Real tools only (arm-linux-gnueabihf-gcc + qemu-arm, arm-none-eabi-gcc + qemu-system-arm, the host cc):
 under CI=true a missing one is a failure, else the test is skipped.
@@ -17,18 +17,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from codegen.build import render_files
-from codegen.config import load_config
-from codegen.controllers import STATUS_DELAY_CLAMPED, STATUS_MEASUREMENT_MISSING, STATUS_SATURATED
-from codegen.fixed_law import STATUS_INPUT_RANGE
-from verify import arm, pil
-from verify.cbuild import STRICT_FLAGS, build_module
-from verify.numeric import codec_of
-from verify.objects import FLOAT_HELPER, check_objects
-from verify.pil import build as pbuild
-from verify.scenarios import default_scenarios
-from verify.sil import make_plant, run_sil
-from verify.twin import CBinding, make_twin
+from codegen.emit.build import render_files
+from codegen.base.config import load_config
+from codegen.law.gpc import STATUS_DELAY_CLAMPED, STATUS_MEASUREMENT_MISSING, STATUS_SATURATED
+from codegen.law.gpc_fixed import STATUS_INPUT_RANGE
+from verify.targets import arm, pil
+from verify.binding.cbuild import STRICT_FLAGS, build_module
+from verify.binding.numeric import codec_of
+from verify.coverage.objects import FLOAT_HELPER, check_objects
+from verify.targets.pil import build as pbuild
+from verify.sil.scenarios import default_scenarios
+from verify.sil.loop import make_plant, run_sil
+from verify.binding.twin import CBinding, make_twin
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "dq250.toml"

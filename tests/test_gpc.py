@@ -1,4 +1,4 @@
-"""Tests for codegen.gpc: predictor, gains, RST form, closed loop and the delay table."""
+"""Tests for codegen.design.gpc: predictor, gains, RST form, closed loop and the delay table."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from codegen.config import GpcSpec
-from codegen.gpc import (
+from codegen.base.config import GpcSpec
+from codegen.design.gpc import (
     DelayDesign,
     DesignError,
     characteristic_polynomial,
@@ -294,7 +294,7 @@ def test_poles_agree_with_simulation(d, alpha):
 def test_margins_of_the_paper_design():
     row = design_delay(A_PAPER, B_PAPER, 0, HC, HI_A, HP_A, 1e-4, T_s=T_S)
     # Reference: python-control's polynomial method, exact for this low order.
-    from codegen.gpc import loop_transfer
+    from codegen.design.gpc import loop_transfer
     gm, pm, *_ = control.stability_margins(loop_transfer(A_PAPER, B_PAPER, 0, row.R, row.S,
                                                          T_S), method="poly")
     assert row.gain_margin == pytest.approx(gm, rel=1e-5)
@@ -332,7 +332,7 @@ def _margins_exact(A, B, d, R, S):
 def _margin_cases():
     from pathlib import Path
 
-    from codegen.config import load_config
+    from codegen.base.config import load_config
     cases = [(A_PAPER, B_PAPER, d, 3, 1, 3, lam)
              for lam in (1e-6, 1e-4, 1e-2) for d in (0, 1, 5, 12, 50)]
     cfg = load_config(Path(__file__).resolve().parents[1] / "configs" / "dq250_identified.toml")
@@ -351,7 +351,7 @@ def test_margins_match_the_python_control_reference(A, B, d, hc, hi_a, hp_a, lam
     held to 1e-7 of an independent exact computation, and never further
     from it than the reference (beyond the ~1e-11 rounding of L itself).
     """
-    from codegen.gpc import _margins_reference, loop_transfer
+    from codegen.design.gpc import _margins_reference, loop_transfer
     row = design_delay(A, B, d, hc, hi_a, hp_a, lam, T_s=T_S)
     new = (row.gain_margin, row.phase_margin_deg)
     ref = _margins_reference(loop_transfer(A, B, d, row.R, row.S, T_S), T_S)
@@ -365,7 +365,7 @@ def test_margins_match_the_python_control_reference(A, B, d, hc, hi_a, hp_a, lam
 
 
 def test_phase_margin_is_inf_without_gain_crossing():
-    from codegen.gpc import _margins, _margins_reference, loop_transfer
+    from codegen.design.gpc import _margins, _margins_reference, loop_transfer
     # L = 10 z⁻² / (1 − z⁻¹): |L| >= 5 everywhere, phase −90° − 1.5·ωT crosses
     # −180° once, at ωT = π/3, where |L| = 10.
     A, B, R, S = np.array([1.0]), np.array([0.0, 1.0]), [1.0], [10.0]

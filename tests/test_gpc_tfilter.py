@@ -1,4 +1,4 @@
-"""Tests for the T-filter (observer polynomial) of codegen.gpc: predictor, RST law, poles, table, JSON.
+"""Tests for the T-filter (observer polynomial) of codegen.design.gpc: predictor, RST law, poles, table, JSON.
 
 The independent references here use neither the Camacho–Bordons recursion
 nor the design's convolutions: E_j and the step response come from
@@ -20,10 +20,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from codegen import gpc
-from codegen.config import GpcSpec, load_config
-from codegen.design import build_design, design_to_dict, design_to_json
-from codegen.gpc import (
+from codegen.design import gpc
+from codegen.base.config import GpcSpec, load_config
+from codegen.design.design_json import build_design, design_to_dict, design_to_json
+from codegen.design.gpc import (
     DelayDesign,
     DesignError,
     characteristic_polynomial,

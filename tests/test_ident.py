@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from codegen.ident import ArxModel, IdentError, fit_arx, fit_percent, prbs, simulate_arx
+from codegen.model.arx import ArxModel, IdentError, fit_arx, fit_percent, prbs, simulate_arx
 
 PAPER = ArxModel(A=(1.0, -1.781, 0.8039), B=(3.312e-5, 1.22e-4), nk=1)
 

@@ -7,14 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from codegen.config import load_config, parse_config
-from codegen.ident import IdentError
-from codegen.identify import (
-    identified_config,
-    identified_config_text,
-    identify_from_config,
-)
-from codegen.plant import PlantModel
+from codegen.base.config import load_config, parse_config
+from codegen.model.arx import IdentError
+from codegen.design.identified import identified_config, identified_config_text
+from codegen.model.identification import identify_from_config
+from codegen.model.plant import PlantModel
 
 ROOT = Path(__file__).resolve().parents[1]
 

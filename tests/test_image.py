@@ -1,4 +1,4 @@
-"""Tests of verify.image: the table of a Cortex-M4F image of examples/ecu_task against the design."""
+"""Tests of verify.regression.image: the table of a Cortex-M4F image of examples/ecu_task against the design."""
 
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 
 from codegen.cli import main
-from codegen.config import load_config
+from codegen.base.config import load_config
 from tools import need_tool
-from verify.image import ImageError, check_image
+from verify.regression.image import ImageError, check_image
 
 ROOT = Path(__file__).resolve().parents[1]
 CFG = ROOT / "configs/dq250.toml"

@@ -1,4 +1,4 @@
-"""verify.isolation: a C step that segfaults, aborts or hangs fails its variant with a report; the verifier survives.
+"""verify.binding.isolation: a C step that segfaults, aborts or hangs fails its variant with a report; the verifier survives.
 
 Faults are injected into a copy of the C rendered from configs/dq250.toml, at
 the first sample whose delay stamp τ has a chosen value, so that they strike
@@ -17,18 +17,18 @@ import numpy as np
 import pytest
 from tools import need_tool
 
-from codegen.build import render_all, render_files
+from codegen.emit.build import render_all, render_files
 from codegen.cli import main
-from codegen.config import load_config
-from verify import isolation
-from verify.cbuild import build_module
-from verify.coverage import directed_vectors
-from verify.isolation import Timeout
+from codegen.base.config import load_config
+from verify.binding import isolation
+from verify.binding.cbuild import build_module
+from verify.coverage.tables import directed_vectors
+from verify.binding.isolation import Timeout
 from verify.report import report_json, summary_table
-from verify.scenarios import default_scenarios
-from verify.sil import make_plant, prepare_links, run_sil
+from verify.sil.scenarios import default_scenarios
+from verify.sil.loop import make_plant, prepare_links, run_sil
 from verify.suite import verify_c_dir
-from verify.twin import CBinding, make_twin
+from verify.binding.twin import CBinding, make_twin
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "configs" / "dq250.toml"

@@ -1,4 +1,4 @@
-"""Tests of codegen.limits and codegen.inputs: every bound is enforced at its value, stated in the README."""
+"""Tests of codegen.base.limits and codegen.base.inputs: every bound is enforced at its value, stated in the README."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ from pathlib import Path
 import pytest
 
 from codegen.cli import main
-from codegen.config import ConfigError, load_config, parse_config
-from codegen.inputs import InputError, read_text_strict
-from codegen.limits import LIMITS, limit, limits_markdown
+from codegen.base.config import ConfigError, load_config, parse_config
+from codegen.base.inputs import InputError, read_text_strict
+from codegen.base.limits import LIMITS, limit, limits_markdown
 from tools import design_doc
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -1,4 +1,4 @@
-"""Tests of codegen.mdf and the --mdf traces of verify and compare: MDF 4.10 read back with asammdf, bit-exact."""
+"""Tests of codegen.base.mdf and the --mdf traces of verify and compare: MDF 4.10 read back with asammdf, bit-exact."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ import pytest
 from asammdf import MDF
 
 from codegen.cli import main
-from codegen.config import load_config
-from codegen.mdf import Channel, TraceGroup, mdf_bytes
+from codegen.base.config import load_config
+from codegen.base.mdf import Channel, TraceGroup, mdf_bytes
 from tools import need_tool
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -58,7 +58,7 @@ def test_the_same_traces_give_the_same_bytes_and_a_one_bit_change_shows():
 def test_verify_mdf_holds_the_c_outputs_of_every_run(tmp_path):
     need_tool("cc")
     from verify.suite import verify_c_dir
-    from verify.traces import sil_traces
+    from verify.sil.traces import sil_traces
 
     cfg = load_config(PAPER)
     rep = verify_c_dir(cfg, ROOT / "generated_c", arm="off", only=("step_up", "loss_10"), long_n=0,

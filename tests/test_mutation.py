@@ -1,7 +1,7 @@
 """The check can fail: faults injected into a copy of generated_c/ are reported by verify at the right sample.
 
-Each expected sample index is computed without verify.sil: the closed loop
-of codegen.closedloop.run_closed_loop with the twin gives the trajectory
+Each expected sample index is computed without verify.sil.loop: the closed loop
+of codegen.study.closedloop.run_closed_loop with the twin gives the trajectory
 (identical to the C's up to the first difference), and a float32 replay
 of the mutated arithmetic on the twin's history gives the first sample
 whose output differs. The replay of the unmutated order is checked to
@@ -18,16 +18,17 @@ import numpy as np
 import pytest
 from tools import need_tool
 
-from codegen.closedloop import ArxPlant, run_closed_loop
-from codegen.config import load_config
-from codegen.controllers import GpcController, RstTable
-from codegen.delays import design_method
-from codegen.render import c_real_literal
-from verify.cbuild import build_module
-from verify.golden import compare_golden, golden_path
-from verify.scenarios import default_scenarios
+from codegen.study.closedloop import ArxPlant, run_closed_loop
+from codegen.base.config import load_config
+from codegen.law.gpc import GpcController
+from codegen.design.rst_table import RstTable
+from codegen.design.methods import design_method
+from codegen.emit.context import c_real_literal
+from verify.binding.cbuild import build_module
+from verify.regression.golden import compare_golden, golden_path
+from verify.sil.scenarios import default_scenarios
 from verify.suite import verify_c_dir
-from verify.twin import CBinding, detect_variants
+from verify.binding.twin import CBinding, detect_variants
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "dq250.toml"

@@ -1,4 +1,4 @@
-"""Tests for codegen.network: newest-message receivers, losses, replay, distributions and bad input."""
+"""Tests for codegen.network.links: newest-message receivers, losses, replay, distributions and bad input."""
 
 from __future__ import annotations
 
@@ -7,17 +7,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from codegen.config import ConfigError, parse_config
+from codegen.base.config import ConfigError, parse_config
 from tools import design_doc
-from codegen.network import (
-    Link,
-    NetworkError,
-    NetworkSpec,
-    newest_received,
-    parse_network_table,
-    read_trace,
-    realise,
-)
+from codegen.network.links import Link, newest_received, realise
+from codegen.base.netspec import NetworkError, NetworkSpec, parse_network_table, read_trace
 
 
 def held_brute_force(delay, lost):

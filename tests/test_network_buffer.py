@@ -1,4 +1,4 @@
-"""Tests for the buffered (constant-delay) receiver: codegen.network.MeasurementBuffer, its batch form, the
+"""Tests for the buffered (constant-delay) receiver: codegen.network.receiver.MeasurementBuffer, its batch form, the
 buffered GpcController, and its generated C (bit-exact, and a fault in the C's interpolation is caught)."""
 
 from __future__ import annotations
@@ -12,16 +12,19 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from tools import have_tool, need_tool
 
-from codegen.build import render_files
-from codegen.closedloop import ArxPlant, run_closed_loop
-from codegen.compare import make_scenario, run_batch
-from codegen.config import load_config
-from codegen.controllers import STATUS_BUFFER_GAP, STATUS_MEASUREMENT_MISSING
-from codegen.delays import buffer_settings, design_method, gpc_controller
-from codegen.network import BatchMeasurementBuffer, MeasurementBuffer, NetworkSpec, realise
-from verify.cbuild import build_module
+from codegen.emit.build import render_files
+from codegen.study.closedloop import ArxPlant, run_closed_loop
+from codegen.study.compare import make_scenario, run_batch
+from codegen.base.config import load_config
+from codegen.law.gpc import STATUS_BUFFER_GAP, STATUS_MEASUREMENT_MISSING
+from codegen.design.methods import buffer_settings, design_method
+from codegen.law.gpc import gpc_controller
+from codegen.network.receiver import BatchMeasurementBuffer, MeasurementBuffer
+from codegen.base.netspec import NetworkSpec
+from codegen.network.links import realise
+from verify.binding.cbuild import build_module
 from verify.suite import verify_c_dir
-from verify.twin import REAL, CBinding, compare_steps
+from verify.binding.twin import REAL, CBinding, compare_steps
 
 ROOT = Path(__file__).resolve().parents[1]
 IDENT = ROOT / "configs" / "dq250_identified.toml"

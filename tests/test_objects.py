@@ -1,4 +1,4 @@
-"""Tests for verify.objects: the object-code rules of the generated C, and faults of each kind they catch."""
+"""Tests for verify.coverage.objects: the object-code rules of the generated C, and faults of each kind they catch."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 from tools import have_tool, need_tool
 
-from codegen.build import render_files
-from codegen.config import load_config
-from verify.objects import STEP_STACK_LIMIT, check_objects
+from codegen.emit.build import render_files
+from codegen.base.config import load_config
+from verify.coverage.objects import STEP_STACK_LIMIT, check_objects
 from verify.suite import verify_c_dir
 
 ROOT = Path(__file__).resolve().parents[1]

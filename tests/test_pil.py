@@ -1,4 +1,4 @@
-"""Tests for verify.pil: the generated C bare-metal on Cortex-M0/M3/M4F/M7 under qemu-system-arm equals the twin bit for bit."""
+"""Tests for verify.targets.pil: the generated C bare-metal on Cortex-M0/M3/M4F/M7 under qemu-system-arm equals the twin bit for bit."""
 
 from __future__ import annotations
 
@@ -10,18 +10,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from codegen.build import render_files
-from codegen.config import load_config
-from codegen.controllers import (
+from codegen.emit.build import render_files
+from codegen.base.config import load_config
+from codegen.law.gpc import (
     STATUS_DELAY_CLAMPED,
     STATUS_MEASUREMENT_MISSING,
     STATUS_NONFINITE_INPUT,
     STATUS_SATURATED,
 )
-from codegen.render import c_real_literal
-from verify import arm, pil
-from verify.pil import build as pbuild
-from verify.twin import make_twin
+from codegen.emit.context import c_real_literal
+from verify.targets import arm, pil
+from verify.targets.pil import build as pbuild
+from verify.binding.twin import make_twin
 
 from tools import need_tool
 

@@ -1,4 +1,4 @@
-"""Tests for codegen.plant: structure, stability, oil balance, equilibria, operating range."""
+"""Tests for codegen.model.plant: structure, stability, oil balance, equilibria, operating range."""
 
 import dataclasses
 
@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from codegen.config import PlantParams
-from codegen.plant import (
+from codegen.base.config import PlantParams
+from codegen.model.plant import (
     I_I,
     I_PC,
     I_PD,

@@ -1,4 +1,4 @@
-"""Tests for codegen.render: hex-float literals, name validation, the context and the templates."""
+"""Tests for codegen.emit.context: hex-float literals, name validation, the context and the templates."""
 
 from __future__ import annotations
 
@@ -19,18 +19,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from codegen import __version__
-from codegen.build import render_files
-from codegen.config import load_config
-from codegen.delays import METHODS, design_method
-from codegen.render import (
-    RenderError,
-    c_real,
-    c_real_literal,
-    check_prefix,
-    file_names,
-    render_context,
-    render_variant,
-)
+from codegen.emit.build import render_files
+from codegen.base.config import load_config
+from codegen.design.methods import METHODS, design_method
+from codegen.base.cnames import RenderError, check_prefix, file_names
+from codegen.emit.context import c_real, c_real_literal, render_context, render_variant
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "dq250.toml"
@@ -226,8 +219,8 @@ def test_strict_undefined_turns_a_missing_value_into_an_error():
 
 _RENDER_SCRIPT = """
 import hashlib, json, sys
-from codegen.build import render_all
-from codegen.config import load_config
+from codegen.emit.build import render_all
+from codegen.base.config import load_config
 cfg = load_config(sys.argv[1])
 files = render_all(cfg, True, analyse=False)
 print(json.dumps({n: hashlib.sha256(t.encode()).hexdigest() for n, t in files.items()}))
@@ -246,7 +239,7 @@ def test_output_is_byte_identical_across_processes_and_hash_seeds():
         assert p.returncode == 0, err
         outs.append(json.loads(out))
     assert outs[0] == outs[1] and len(outs[0]) == 20  # four methods and the fixed-point variant × four files
-    from codegen.build import render_all
+    from codegen.emit.build import render_all
     here = {n: hashlib.sha256(t.encode()).hexdigest() for n, t in render_all(load_config(CONFIG), True,
                                                                              analyse=False).items()}
     assert here == outs[0]

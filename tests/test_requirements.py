@@ -1,4 +1,4 @@
-"""Tests for codegen.campaign.requirements and ``codegen compare --require``: the checks, the verdict table, the warning."""
+"""Tests for codegen.study.campaign.requirements and ``codegen compare --require``: the checks, the verdict table, the warning."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ import pytest
 from tools import paper_identified
 
 from codegen.cli import main
-from codegen.config import RequirementsSpec, config_to_toml, load_config
-from codegen.campaign.requirements import (
+from codegen.base.config import RequirementsSpec, config_to_toml, load_config
+from codegen.study.campaign.requirements import (
     out_of_reach,
     REQUIREMENTS,
     design_rise_warning,
@@ -23,7 +23,7 @@ from codegen.campaign.requirements import (
     summary_line,
     verdict_markdown,
 )
-from codegen.campaign.validation import validate
+from codegen.study.campaign.validation import validate
 
 ROOT = Path(__file__).resolve().parents[1]
 CFG = load_config(ROOT / "configs/dq250.toml")
@@ -253,7 +253,7 @@ def test_bad_validation_options_one_line_exit_2_nothing_written(tmp_path, capsys
 
 
 def test_speedup_is_not_run_without_the_baselines(val):
-    from codegen.campaign.requirements import judge_controller
+    from codegen.study.campaign.requirements import judge_controller
 
     only = dataclasses.replace(val, controllers=("gpc_scheduled",),
                                nominal={"gpc_scheduled": val.nominal["gpc_scheduled"]})
@@ -263,7 +263,7 @@ def test_speedup_is_not_run_without_the_baselines(val):
 
 def test_the_voltage_at_the_limit_response_is_reported_and_bounds_the_closed_loop(val):
     """The physical floor: no controller in the validation reaches 90 % of a step before the limit response."""
-    from codegen.campaign.feasibility import limit_responses
+    from codegen.study.campaign.feasibility import limit_responses
 
     cfg = tiny()
     lim = limit_responses(cfg, IDENT)

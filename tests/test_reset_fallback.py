@@ -1,7 +1,7 @@
 """reset with a non-finite u0/y0, or u0 outside the limits: the C and the twin fall back alike, bit for bit.
 
 Every method in both real types is reset with NaN and ±inf in u0 and in y0
-and with u0 beyond either limit, then stepped; verify.twin.compare_steps
+and with u0 beyond either limit, then stepped; verify.binding.twin.compare_steps
 compares the instance struct after the reset and outputs and struct after
 every step as raw bits. Faults injected into the rendered C (the fallback
 removed, the clamp removed, the once-only report removed) make the same
@@ -17,11 +17,11 @@ import numpy as np
 import pytest
 from tools import need_tool
 
-from codegen.build import render_files, render_output
-from codegen.config import load_config
-from codegen.controllers import STATUS_RESET_FALLBACK
-from verify.cbuild import build_module
-from verify.twin import REAL, CBinding, compare_steps, make_twin
+from codegen.emit.build import render_files, render_output
+from codegen.base.config import load_config
+from codegen.law.gpc import STATUS_RESET_FALLBACK
+from verify.binding.cbuild import build_module
+from verify.binding.twin import REAL, CBinding, compare_steps, make_twin
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "dq250.toml"

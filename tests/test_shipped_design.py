@@ -11,9 +11,9 @@ import dataclasses
 import math
 from pathlib import Path
 
-from codegen.closedloop import configured_controller_name
-from codegen.config import load_config
-from codegen.campaign.requirements import evaluate
+from codegen.study.closedloop import configured_controller_name
+from codegen.base.config import load_config
+from codegen.study.campaign.requirements import evaluate
 
 ROOT = Path(__file__).resolve().parents[1]
 CFG = load_config(ROOT / "configs" / "dq250.toml")

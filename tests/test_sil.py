@@ -1,4 +1,4 @@
-"""Tests for verify.sil and verify.scenarios: the closed loop, its agreement with codegen.closedloop, and mismatch reports."""
+"""Tests for verify.sil.loop and verify.sil.scenarios: the closed loop, its agreement with codegen.study.closedloop, and mismatch reports."""
 
 from __future__ import annotations
 
@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 from tools import need_tool
 
-from codegen.closedloop import ArxPlant, run_closed_loop
-from codegen.config import load_config
-from codegen.controllers import GpcController
-from codegen.delays import design_method
-from verify.cbuild import build_module
-from verify.scenarios import LONG_RUN, default_scenarios, scenario_names
-from verify.sil import ArxPlantFast, make_plant, prepare_links, run_sil
-from verify.twin import CBinding, detect_variants, make_twin
+from codegen.study.closedloop import ArxPlant, run_closed_loop
+from codegen.base.config import load_config
+from codegen.law.gpc import GpcController
+from codegen.design.methods import design_method
+from verify.binding.cbuild import build_module
+from verify.sil.scenarios import LONG_RUN, default_scenarios, scenario_names
+from verify.sil.loop import ArxPlantFast, make_plant, prepare_links, run_sil
+from verify.binding.twin import CBinding, detect_variants, make_twin
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "configs" / "dq250.toml"
@@ -31,7 +31,7 @@ def paper():
 @pytest.fixture(scope="module")
 def binding(paper, tmp_path_factory):
     """The default config's C (rendered, float32, gain scheduled) and its twin."""
-    from codegen.build import render_files
+    from codegen.emit.build import render_files
 
     need_tool()
     d = tmp_path_factory.mktemp("c")
@@ -70,7 +70,7 @@ def test_scenarios_cover_what_the_issue_asks(paper):
 
 
 def test_sil_loop_is_the_projects_closed_loop(paper, binding):
-    """run_sil's plant/network/controller tick order equals codegen.closedloop.run_closed_loop bit for bit."""
+    """run_sil's plant/network/controller tick order equals codegen.study.closedloop.run_closed_loop bit for bit."""
     b, v = binding
     sc = default_scenarios(paper, only=("loss_30",), scale=0.3)[0]
     run = run_sil(b, make_twin(paper, v.method, v.numeric_type), make_plant(paper), sc, u0=0.0, y0=0.0)
@@ -117,7 +117,7 @@ def test_the_faults_scenario_sets_every_status_bit(paper, binding):
 
 
 def test_physical_plant_scenarios_run_bit_exact(tmp_path):
-    from codegen.build import render_files
+    from codegen.emit.build import render_files
 
     need_tool()
     cfg = load_config(IDENT)

@@ -1,12 +1,12 @@
-"""Tests for codegen.simulator: agreement with Radau, batches, stepping, chatter, inputs."""
+"""Tests for codegen.model.simulator: agreement with Radau, batches, stepping, chatter, inputs."""
 
 import numpy as np
 import pytest
 import scipy.signal
 
-from codegen.config import PlantParams
-from codegen.plant import I_I, I_PR, I_X, N_STATES, Phase, PlantModel
-from codegen.simulator import (
+from codegen.base.config import PlantParams
+from codegen.model.plant import I_I, I_PR, I_X, N_STATES, Phase, PlantModel
+from codegen.model.simulator import (
     DEFAULT_N_SUB,
     SimulationResult,
     Simulator,

@@ -29,9 +29,9 @@ from pathlib import Path
 import pytest
 from tools import need_tool
 
-from codegen.build import RECORD_NAME, render_output
-from codegen.config import load_config
-from codegen.deviations import unused_macros
+from codegen.emit.build import RECORD_NAME, render_output
+from codegen.base.config import load_config
+from codegen.emit.deviations import unused_macros
 from verify.static import proof
 from verify.static.analyzers import run_clang_tidy, run_gcc_analyzer
 from verify.static.misra import run_misra
@@ -193,7 +193,7 @@ def _negative_shift(text: str, prefix: str) -> str:
 
 
 def _narrow_accumulator(text: str, prefix: str) -> str:
-    # 32-bit words with a 32-bit accumulator: codegen.fixed refuses the format; here it is forced.
+    # 32-bit words with a 32-bit accumulator: codegen.design.fixed_formats refuses the format; here it is forced.
     return (text.replace(f"typedef int64_t {prefix}_acc_t;", f"typedef int32_t {prefix}_acc_t;", 1)
             .replace(f"typedef uint64_t {prefix}_uacc_t;", f"typedef uint32_t {prefix}_uacc_t;", 1))
 
@@ -233,7 +233,7 @@ def proofs(folders, tmp_path_factory):
     """Every proof of PROOFS and the assurance of generated_c/fixed, two at a time."""
     _need_frama_c()
     from verify.static.assurance import assure
-    from verify.twin import detect_variants
+    from verify.binding.twin import detect_variants
 
     tmp = tmp_path_factory.mktemp("proofs")
     jobs = {}
@@ -374,7 +374,7 @@ def test_a_buffered_receiver_whose_y_range_excludes_zero_is_proved(tmp_path):
     cfg = load_config(CONFIG)
     cfg = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, y0=0.05),
                               fixed=dataclasses.replace(cfg.fixed, y_range=(0.01, 0.16), r_range=(0.01, 0.16)))
-    from codegen.build import render_files
+    from codegen.emit.build import render_files
 
     folder = _write(render_files(cfg, "buffered", "clutch_gpc_buf", numeric_type="fixed", analyse=False),
                     tmp_path / "c")

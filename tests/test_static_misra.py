@@ -1,4 +1,4 @@
-"""Tests for verify.static.misra and codegen.deviations: MISRA C:2012 on every variant, the deviation record exact.
+"""Tests for verify.static.misra and codegen.emit.deviations: MISRA C:2012 on every variant, the deviation record exact.
 
 Every delay method in both real types, unrolled and as loops, and a design
 that takes the other template branches (d_min > 0: the low clamp; tau as
@@ -18,9 +18,9 @@ from pathlib import Path
 import pytest
 from tools import need_tool, other_branches_config
 
-from codegen.build import RECORD_NAME, render_output
-from codegen.config import load_config
-from codegen.deviations import deviations, unused_macros
+from codegen.emit.build import RECORD_NAME, render_output
+from codegen.base.config import load_config
+from codegen.emit.deviations import deviations, unused_macros
 from verify.static.misra import parse_xml, read_record, run_misra
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from codegen.build import render_files, render_output, variants
-from codegen.config import load_config
+from codegen.emit.build import render_files, render_output, variants
+from codegen.base.config import load_config
 from verify.static import proof
 from verify.static.proof import HARNESS_NAME, ProofError, harness_text, prove, read_variant
 

@@ -1,4 +1,4 @@
-"""Tests for verify.structural: statement, branch and MC/DC coverage of the generated C over the vectors run."""
+"""Tests for verify.coverage.structural: statement, branch and MC/DC coverage of the generated C over the vectors run."""
 
 from __future__ import annotations
 
@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from tools import need_tool
 
-from codegen.build import render_files
-from codegen.config import load_config
-from verify.arm import ToolNotFoundError
-from verify.structural import NOT_EXERCISED, from_sequence, structural_coverage
+from codegen.emit.build import render_files
+from codegen.base.config import load_config
+from verify.targets.arm import ToolNotFoundError
+from verify.coverage.structural import NOT_EXERCISED, from_sequence, structural_coverage
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "dq250.toml"

@@ -1,4 +1,4 @@
-"""Tests for codegen.tune and `codegen tune`: the staged search on the physical simulator, tiny search spaces."""
+"""Tests for codegen.study.tune and `codegen tune`: the staged search on the physical simulator, tiny search spaces."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 
 from codegen.cli import main
-from codegen.config import TuneSpec, config_to_toml, load_config
-from codegen.delays import design_method
-from codegen.tune import Candidate, TuneError, apply_candidate, t_filter_of, tune
+from codegen.base.config import TuneSpec, config_to_toml, load_config
+from codegen.design.methods import design_method
+from codegen.study.tune import Candidate, TuneError, apply_candidate, t_filter_of, tune
 
 ROOT = Path(__file__).resolve().parents[1]
 CFG = load_config(ROOT / "configs" / "dq250.toml")
@@ -99,7 +99,7 @@ def test_cli_writes_the_tuned_config_atomically(tmp_path, capsys):
 
 
 def test_a_bound_of_inf_is_not_checked_by_the_search():
-    from codegen.tune import _excess
+    from codegen.study.tune import _excess
 
     assert _excess(float("nan"), float("inf")) == 0.0 and _excess(5.0, float("inf")) == 0.0
     assert _excess(float("nan"), 1.0) == 100.0 and _excess(2.0, 1.0) == 1.0 and _excess(0.5, 1.0) == 0.0

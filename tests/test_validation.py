@@ -1,4 +1,4 @@
-"""Tests for codegen.campaign.validation and codegen.campaign.spread: scenarios, the plant spread, stability and the batched runs."""
+"""Tests for codegen.study.campaign.validation and codegen.study.campaign.spread: scenarios, the plant spread, stability and the batched runs."""
 
 from __future__ import annotations
 
@@ -11,14 +11,14 @@ import pytest
 
 from tools import paper_identified
 
-from codegen.closedloop import PhysicalPlant, make_controllers, run_closed_loop
-from codegen.compare import CompareError, _run_links, _stack_links, make_scenario
-from codegen.config import PlantParams, SpreadSpec, load_config
-from codegen.network import realise
-from codegen.plant import I_PC, I_PD, I_PL, I_PR, I_XP, PlantModel
-from codegen.simulator import Simulator
-from codegen.campaign.spread import SpreadError, spread_base, spread_plants
-from codegen.campaign.validation import check_validation, validate, validation_csv, validation_scenarios
+from codegen.study.closedloop import PhysicalPlant, make_controllers, run_closed_loop
+from codegen.study.compare import CompareError, _run_links, _stack_links, make_scenario
+from codegen.base.config import PlantParams, SpreadSpec, load_config
+from codegen.network.links import realise
+from codegen.model.plant import I_PC, I_PD, I_PL, I_PR, I_XP, PlantModel
+from codegen.model.simulator import Simulator
+from codegen.study.campaign.spread import SpreadError, spread_base, spread_plants
+from codegen.study.campaign.validation import check_validation, validate, validation_csv, validation_scenarios
 
 ROOT = Path(__file__).resolve().parents[1]
 CFG = load_config(ROOT / "configs/dq250.toml")
@@ -218,7 +218,7 @@ def test_without_a_physical_plant_the_arx_model_runs_without_spread():
 
 
 def test_separate_runs_of_some_controllers_merge_into_the_full_validation(zero_spread):
-    from codegen.campaign.validation import merge_validations
+    from codegen.study.campaign.validation import merge_validations
 
     cfg = tiny(percent=0.0)
     a = validate(cfg, IDENT, names=("gpc_scheduled",))

@@ -12,13 +12,13 @@ from pathlib import Path
 import pytest
 from tools import have_tool, need_tool, paper_identified
 
-from codegen.build import render_all, render_files
+from codegen.emit.build import render_all, render_files
 from codegen.cli import main
-from codegen.config import load_config
-from verify.golden import GOLDEN_DIR, golden_path, read_golden
+from codegen.base.config import load_config
+from verify.regression.golden import GOLDEN_DIR, golden_path, read_golden
 from verify.report import summary_table
 from verify.suite import verify_c_dir
-from verify.twin import detect_variants, interface_problems
+from verify.binding.twin import detect_variants, interface_problems
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "configs" / "dq250.toml"
@@ -204,7 +204,7 @@ def test_golden_vectors_are_committed_and_round_trip(tmp_path):
 
 
 def test_an_empty_golden_file_does_not_pass():
-    from verify.golden import GoldenResult
+    from verify.regression.golden import GoldenResult
 
     assert not GoldenResult("g.csv", samples=0, differing=0, first=None).ok
     assert GoldenResult("g.csv", samples=10, differing=0, first=None).ok

@@ -1,4 +1,4 @@
-"""Tests for verify.regression: the matrix-form design GPC, and the derived bounds (hold, and are not vacuous)."""
+"""Tests for verify.regression.bounds: the matrix-form design GPC, and the derived bounds (hold, and are not vacuous)."""
 
 from __future__ import annotations
 
@@ -13,13 +13,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from tools import need_tool
 
-from codegen.config import load_config
-from codegen.controllers import GpcController
-from codegen.delays import MethodDesign, design_method
-from codegen.gpc import characteristic_polynomial, closed_loop_arx
-from verify import regression as rg
-from verify.scenarios import default_scenarios
-from verify.sil import make_plant, run_loop
+from codegen.base.config import load_config
+from codegen.law.gpc import GpcController
+from codegen.design.methods import MethodDesign, design_method
+from codegen.design.gpc import characteristic_polynomial, closed_loop_arx
+from verify.regression import bounds as rg
+from verify.sil.scenarios import default_scenarios
+from verify.sil.loop import make_plant, run_loop
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "configs" / "dq250.toml"
@@ -140,10 +140,10 @@ def test_the_closed_loop_bound_needs_a_time_invariant_loop(cfg, gs):
 @pytest.mark.parametrize("nt", ["float32", "float64"])
 def test_the_per_step_bound_is_not_vacuous(cfg, gs, tmp_path, nt):
     """On a closed-loop run of the C the worst deviation reaches at least 1 % of the bound (it is tight-ish)."""
-    from codegen.build import render_files
-    from verify.cbuild import build_module
-    from verify.sil import CStepper
-    from verify.twin import CBinding
+    from codegen.emit.build import render_files
+    from verify.binding.cbuild import build_module
+    from verify.sil.loop import CStepper
+    from verify.binding.twin import CBinding
 
     need_tool()
     for name, text in render_files(cfg, numeric_type=nt, analyse=False).items():
@@ -298,12 +298,12 @@ def test_the_regression_passes_with_a_t_filter_and_fails_on_a_perturbed_table(tm
     dominated by Σ|S_i y_i| (|S| ~ 300, y ~ 0.44), so a 1e-3 error of a small
     coefficient (T_ref, R_i) can lie below it.
     """
-    from codegen.build import render_files
-    from verify.cbuild import build_module
+    from codegen.emit.build import render_files
+    from verify.binding.cbuild import build_module
     from verify.report import summary_table
-    from verify.sil import CStepper
+    from verify.sil.loop import CStepper
     from verify.suite import verify_c_dir
-    from verify.twin import CBinding
+    from verify.binding.twin import CBinding
 
     need_tool()
     cfg = _t_cfg(IDENT, method, nt, **IDENT_FREE)
@@ -346,7 +346,7 @@ def test_the_regression_passes_with_a_t_filter_and_fails_on_a_perturbed_table(tm
 
 def test_the_closed_loop_bounds_hold_with_a_t_filter(tmp_path, paper_t):
     """ARX plant, constant delays: the ℓ1 bounds (P = AΔR + q^(−1−d)BS = T·P_c) hold, C32/C64 and C64/design."""
-    from codegen.build import render_files
+    from codegen.emit.build import render_files
     from verify.report import summary_table
     from verify.suite import verify_c_dir
 

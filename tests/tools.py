@@ -30,8 +30,8 @@ def paper_identified(path):
     The shipped identified config is the tuned (buffered) design; tests of the
     paper's rows and of the gain-scheduled interface use this form of it.
     """
-    from codegen.closedloop import paper_design
-    from codegen.config import load_config
+    from codegen.study.closedloop import paper_design
+    from codegen.base.config import load_config
 
     return paper_design(load_config(path))
 
@@ -40,7 +40,7 @@ def design_doc(**tables):
     """The required tables of a config (the paper's design) with ``tables`` merged in, for parse_config.
 
     A config must state the tables and fields that define the design
-    (codegen.required); tests that vary one setting start from these.
+    (codegen.base.required); tests that vary one setting start from these.
     """
     doc = {
         "sampling": {"T": 1e-3},

@@ -6,8 +6,8 @@ import json
 import math
 from pathlib import Path
 
-from .regression import ClosedLoop, PerStep
-from .suite import ScenarioResult, VariantResult, VerifyReport
+from verify.regression.bounds import ClosedLoop, PerStep
+from verify.suite import ScenarioResult, VariantResult, VerifyReport
 
 __all__ = ["summary_table", "report_markdown", "report_json", "report_files"]
 
@@ -291,7 +291,7 @@ def report_markdown(rep: VerifyReport) -> str:
           "propagated by the ℓ1 norms of A/P, S/P, B/P and RΔ/P, P = AΔR + q^(−1−d)BS. "
           "Details: `verify/regression.py`.", ""]
     if rep.assurance is not None:
-        from .static.assurance import assurance_markdown
+        from verify.static.assurance import assurance_markdown
 
         L += assurance_markdown(rep.assurance).splitlines() + [""]
     if rep.notes:
@@ -363,7 +363,7 @@ def report_json(rep: VerifyReport) -> str:
 
 
 def _assurance_dict(a) -> dict:
-    from .static.assurance import assurance_dict
+    from verify.static.assurance import assurance_dict
 
     return assurance_dict(a)
 

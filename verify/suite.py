@@ -3,17 +3,17 @@
 For each variant in the folder (prefix, delay method, real type read from
 the C itself): the interface (header macros) against the config's design;
 every scenario in closed loop with the C and the twin compared bit for
-bit each sample (:mod:`verify.sil`); the same recorded vectors on ARM
-under qemu-user (:mod:`verify.arm`), compared with the twin; the per-step
+bit each sample (:mod:`verify.sil.loop`); the same recorded vectors on ARM
+under qemu-user (:mod:`verify.targets.arm`), compared with the twin; the per-step
 regression of the C against the design-level GPC and the closed-loop
 comparison of float32 against float64 and of float64 against the design
-(:mod:`verify.regression`); and the golden vectors (:mod:`verify.golden`).
+(:mod:`verify.regression.bounds`); and the golden vectors (:mod:`verify.regression.golden`).
 The C of the other real type is rendered from the config into the build
 folder for those comparisons only; everything that is verified is the C
 in the folder.
 
 Everything that executes C on the host runs in a child process, one per
-variant (:mod:`verify.isolation`): loading the cffi module, the scenarios
+variant (:mod:`verify.binding.isolation`): loading the cffi module, the scenarios
 with their regression, the directed and coverage vectors and the golden
 replay (:func:`_host_checks`). A crash, an abort or a hang of the C is a
 failed verification of that variant (:attr:`VariantResult.fault`, with the
@@ -35,17 +35,17 @@ from typing import Callable
 
 import numpy as np
 
-from codegen.build import render_files
-from codegen.config import Config
-from codegen.delays import design_method
+from codegen.emit.build import render_files
+from codegen.base.config import Config
+from codegen.design.methods import design_method
 
-from . import regression as rg
-from .cbuild import DEFAULT_BUILD_ROOT, CBuildError, build_module
-from .golden import GOLDEN_DIR, GoldenResult, compare_golden, golden_path, golden_text, read_golden
-from .isolation import Fault, Probe, Timeout, run_isolated
-from .scenarios import LONG_RUN, Scenario, default_scenarios
-from .sil import CStepper, LoopRun, make_plant, prepare_links, run_loop, run_sil
-from .twin import (
+from verify.regression import bounds as rg
+from verify.binding.cbuild import DEFAULT_BUILD_ROOT, CBuildError, build_module
+from verify.regression.golden import GOLDEN_DIR, GoldenResult, compare_golden, golden_path, golden_text, read_golden
+from verify.binding.isolation import Fault, Probe, Timeout, run_isolated
+from verify.sil.scenarios import LONG_RUN, Scenario, default_scenarios
+from verify.sil.loop import CStepper, LoopRun, make_plant, prepare_links, run_loop, run_sil
+from verify.binding.twin import (
     CBinding,
     CVariant,
     Mismatch,
@@ -58,7 +58,7 @@ from .twin import (
 __all__ = ["ARM_MODES", "Timeout", "ScenarioResult", "VariantResult", "VerifyReport", "verify_c_dir"]
 
 ARM_MODES = ("auto", "require", "off")
-BATCH_MAX = 100_000  # --batch: instances per scenario (codegen.limits "verify --batch")
+BATCH_MAX = 100_000  # --batch: instances per scenario (codegen.base.limits "verify --batch")
 
 
 @dataclass
@@ -102,20 +102,20 @@ class VariantResult:
     other_type: str = ""
     cortex_m4: dict | None = None
     cortex_m4_note: str = ""
-    objects: list = field(default_factory=list)   # verify.objects.ObjectReport per target
+    objects: list = field(default_factory=list)   # verify.coverage.objects.ObjectReport per target
     objects_notes: list[str] = field(default_factory=list)
-    coverage: object = None                        # verify.coverage.TableCoverage
+    coverage: object = None                        # verify.coverage.tables.TableCoverage
     paths_missed: tuple[str, ...] = ()
     paths_seen: tuple[str, ...] = ()
     directed: list = field(default_factory=list)   # (name, samples, Mismatch or None) of the open-loop vectors
     directed_seqs: list = field(default_factory=list)  # (name, u0, y0, [(y, tau, new, r), ...]) of those vectors
-    structural: object = None                      # verify.structural.StructuralReport
-    traces: dict = field(default_factory=dict)     # scenario -> verify.sil.SilRun, kept when asked (--mdf)
+    structural: object = None                      # verify.coverage.structural.StructuralReport
+    traces: dict = field(default_factory=dict)     # scenario -> verify.sil.loop.SilRun, kept when asked (--mdf)
     structural_note: str = ""
-    pil: object = None                             # verify.pil.PilReport (bare-metal Cortex-M under qemu-system)
+    pil: object = None                             # verify.targets.pil.PilReport (bare-metal Cortex-M under qemu-system)
     pil_note: str = ""
-    fault: Fault | None = None                     # the host C crashed, aborted or hung (verify.isolation)
-    batch: list = field(default_factory=list)      # --batch M: one summary dict per scenario (verify.batched)
+    fault: Fault | None = None                     # the host C crashed, aborted or hung (verify.binding.isolation)
+    batch: list = field(default_factory=list)      # --batch M: one summary dict per scenario (verify.sil.batched)
     batch_note: str = ""
 
     @property
@@ -172,7 +172,7 @@ class VerifyReport:
 def _arm_tools(mode: str) -> tuple[bool, str]:
     if mode == "off":
         return False, "off (--arm off)"
-    from . import arm
+    from verify.targets import arm
 
     try:
         arm.find_tool(arm.ARM_LINUX_CC)
@@ -247,11 +247,11 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
         Run the design regression / the golden-vector replay.
     targets : tuple of str, optional
         Where the C runs besides the host: ``armv7`` (qemu-user) and the
-        Cortex-M machines of :data:`verify.pil.DEFAULT_TARGETS`; None: all.
+        Cortex-M machines of :data:`verify.targets.pil.DEFAULT_TARGETS`; None: all.
         ``arm`` still says whether missing tools skip (``auto``) or fail.
     coverage : bool
         Run the directed vectors and measure table, coefficient and path
-        coverage (:mod:`verify.coverage`); below 100 % fails.
+        coverage (:mod:`verify.coverage.tables`); below 100 % fails.
     update_golden : bool
         Write the golden vectors of every fully bit-exact variant into
         ``golden_dir`` (they are then compared as well).
@@ -260,12 +260,12 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
     timeout : Timeout, optional
         Time allowed to each phase of the host checks (a scenario, a vector,
         ...) before the C is taken to hang (default
-        :data:`verify.isolation.DEFAULT_TIMEOUT`: 60 s + 2 ms per sample).
+        :data:`verify.binding.isolation.DEFAULT_TIMEOUT`: 60 s + 2 ms per sample).
     traces : bool
         Keep every bit-exact SIL run in ``VariantResult.traces`` (for ``--mdf``).
     batch : int
         Also run every scenario over ``batch`` network seeds at once, M instances of the C per call
-        against the array twin (:mod:`verify.batched`; float variants); 0: not run.
+        against the array twin (:mod:`verify.sil.batched`; float variants); 0: not run.
     static : bool
         Also run the static rules and the proof on the folder
         (:mod:`verify.static.assurance`; ``codegen verify`` does unless
@@ -285,7 +285,7 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
     VerifyError
         Bad input: no folder or no generated C in it, C that does not
         compile, missing ARM tools with ``arm="require"``.
-    verify.isolation.IsolationError
+    verify.binding.isolation.IsolationError
         The child process could not start (e.g. an unguarded main script).
     """
     if arm not in ARM_MODES:
@@ -299,7 +299,7 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
     build_root = Path(build_root).resolve()
     golden_dir = Path(golden_dir)
     variants = detect_variants(c_dir, cfg)
-    from .pil import DEFAULT_TARGETS as _PIL_TARGETS
+    from verify.targets.pil import DEFAULT_TARGETS as _PIL_TARGETS
 
     chosen = tuple(targets) if targets is not None else ("armv7",) + tuple(_PIL_TARGETS)
     unknown = [t for t in chosen if t not in ("host", "armv7") + tuple(_PIL_TARGETS)]
@@ -308,7 +308,7 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
                           f"{', '.join(_PIL_TARGETS)})")
     pil_targets = tuple(t for t in _PIL_TARGETS if t in chosen)
     arm_on, arm_text = _arm_tools(arm if "armv7" in chosen else "off")
-    plant_kind = "arx" if cfg.model.source == "paper" else "physical"  # verify.sil.make_plant's choice
+    plant_kind = "arx" if cfg.model.source == "paper" else "physical"  # verify.sil.loop.make_plant's choice
     scenarios = default_scenarios(cfg, long_n=long_n, only=only, scale=scale)
     prefixes = tuple(v.prefix for v in variants)
     u0, y0 = cfg.model.u0, cfg.model.y0
@@ -323,7 +323,7 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
         arm_bin = None
         arm_fail = ""
         if arm_on:
-            from . import arm as armmod
+            from verify.targets import arm as armmod
 
             try:
                 arm_bin = armmod.cross_build(c_dir, v.prefix, v.numeric_type, build_root.parent / "arm")
@@ -355,7 +355,7 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
             full = vr.fault is None and all(s.bit_exact for s in vr.scenarios)
             if update_golden:
                 if full and vr.ok and new_golden is not None:
-                    from codegen.files import write_text_atomic
+                    from codegen.base.files import write_text_atomic
 
                     text, result = new_golden
                     write_text_atomic(path, text)
@@ -374,14 +374,14 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
             vr.structural, vr.structural_note = _structural(c_dir, v, cfg, runs, vr.directed_seqs, build_root, arm)
     assurance = None
     if static:
-        from .static.assurance import assure
+        from verify.static.assurance import assure
 
         assurance = assure(c_dir, [vr.variant for vr in results], progress=progress)
     return VerifyReport(str(cfg.source), str(c_dir), plant_kind, results, arm_text,
                         time.perf_counter() - t_start, notes, assurance)
 
 
-# --- the host checks, in the child process (verify.isolation) ----------------------------------
+# --- the host checks, in the child process (verify.binding.isolation) ----------------------------------
 
 @dataclass(frozen=True)
 class _HostTask:
@@ -397,14 +397,14 @@ class _HostTask:
     coverage: bool
     golden_file: Path | None       # committed golden vectors to replay
     golden_update: bool            # also make (and replay) the new golden vectors
-    batch: int = 0                 # --batch M (verify.batched), with the scenario selection below
+    batch: int = 0                 # --batch M (verify.sil.batched), with the scenario selection below
     long_n: int = 0
     only: tuple | None = None
     scale: float = 1.0
 
 
 def _host_checks(probe: Probe, task: _HostTask) -> dict:
-    """One variant's checks that execute C on the host; run by :func:`verify.isolation.run_isolated`.
+    """One variant's checks that execute C on the host; run by :func:`verify.binding.isolation.run_isolated`.
 
     Sends ``("other_type", text)``, ``("scenario", (ScenarioResult, SilRun or
     None))`` after each SIL run and ``("regression", (name, per_step,
@@ -469,11 +469,11 @@ def _host_checks(probe: Probe, task: _HostTask) -> dict:
 
 
 def _batched(probe: Probe, task: _HostTask) -> tuple[list, str]:
-    """--batch M: every scenario over M network seeds through verify.batched; small summaries for the parent."""
+    """--batch M: every scenario over M network seeds through verify.sil.batched; small summaries for the parent."""
     v = task.variant
     if v.numeric_type == "fixed":
         return [], "not run: fixed point is not batched (the scalar SIL above covers it)"
-    from .batched import verify_batched
+    from verify.sil.batched import verify_batched
 
     probe.phase("batch", f"{task.batch} instances per scenario", task.batch)
     t0 = time.perf_counter()
@@ -538,7 +538,7 @@ def _record_fault(vr: VariantResult, f: Fault, scenarios: list) -> None:
 
 
 def _arm_check(binary, fail: str, run, v: CVariant, u0: float, y0: float) -> tuple[str, bool]:
-    from . import arm as armmod
+    from verify.targets import arm as armmod
 
     if binary is None:
         return fail, False
@@ -559,9 +559,9 @@ def _arm_check(binary, fail: str, run, v: CVariant, u0: float, y0: float) -> tup
 
 
 def _regress_fixed(cfg, md, tab, sc, plant, run, v, res: ScenarioResult, links, u0, y0, a) -> None:
-    from codegen.fixed_render import fixed_design
+    from codegen.design.fixed_formats import fixed_design
 
-    from . import fixed_regression as fr
+    from verify.regression import fixed_bounds as fr
 
     fmt, qt, _ = fixed_design(cfg, md.table)
     res.per_step = fr.per_step_fixed(tab, fmt, qt, run.states, run.init_state, a.u_min, a.u_max)
@@ -597,7 +597,7 @@ def _regress(cfg, md, tab, sc, plant, run, v, ob, res: ScenarioResult, links, u0
 
 def _coverage(vr: VariantResult, b, twin, md, cfg: Config, runs: dict, probe: Probe) -> None:
     """Directed and coverage-guided open-loop vectors on the C and the twin, then table and path coverage."""
-    from . import coverage as cv
+    from verify.coverage import tables as cv
 
     a = cfg.actuator
     recs = [cv.Recorded(name, r.outputs, r.states, r.init_state) for name, r in runs.items()]
@@ -618,7 +618,7 @@ def _coverage(vr: VariantResult, b, twin, md, cfg: Config, runs: dict, probe: Pr
 
     fixed = None
     if vr.variant.numeric_type == "fixed":
-        from codegen.fixed_render import fixed_design
+        from codegen.design.fixed_formats import fixed_design
 
         fixed = fixed_design(cfg, md.table)[:2]
     scale = abs(cfg.compare.step) or 1e-3
@@ -641,19 +641,19 @@ def _coverage(vr: VariantResult, b, twin, md, cfg: Config, runs: dict, probe: Pr
 
 
 def _structural(c_dir: Path, v: CVariant, cfg: Config, runs: dict, seqs: list, build_root: Path, arm_mode: str):
-    """Statements, branches (gcc, gcovr) and MC/DC (clang-19) of the C over every vector run (verify.structural).
+    """Statements, branches (gcc, gcovr) and MC/DC (clang-19) of the C over every vector run (verify.coverage.structural).
 
     The instrumented runners are separate programs, so this runs in the parent. A missing tool skips it
     with ``--arm auto`` on a developer machine and fails under ``CI=true`` or ``--arm require``.
     """
     import os
 
-    from . import structural as st
-    from .arm import ToolNotFoundError
+    from verify.coverage import structural as st
+    from verify.targets.arm import ToolNotFoundError
 
     u0, y0 = cfg.model.u0, cfg.model.y0
     if v.numeric_type == "fixed":  # the runner takes counts: the sensor model converts the directed vectors
-        from .numeric import codec_of
+        from verify.binding.numeric import codec_of
 
         codec = codec_of(make_twin(cfg, v.method, "fixed"))
         seqs = [(name, codec.u_arg(a), codec.y_arg(b), [(codec.signal(y), tau, new, codec.signal(r))
@@ -678,14 +678,14 @@ _PIL_ORDER = ("prbs", "faults", "saturation", "loss_30", "step_up")
 
 
 def _pil(c_dir: Path, v: CVariant, cfg: Config, runs: dict, arm_mode: str, targets: tuple[str, ...] = ()):
-    """The recorded inputs of one scenario on the four Cortex-M machines under qemu-system-arm (verify.pil)."""
+    """The recorded inputs of one scenario on the four Cortex-M machines under qemu-system-arm (verify.targets.pil)."""
     if arm_mode == "off":
         return None, "off (--arm off)"
     name = next((n for n in _PIL_ORDER if n in runs), next(iter(runs), None))
     if name is None:
         return None, "not run (no bit-exact scenario)"
-    from . import pil
-    from .arm import ToolNotFoundError
+    from verify.targets import pil
+    from verify.targets.arm import ToolNotFoundError
 
     run = runs[name]
     k = min(_PIL_SAMPLES, run.n)
@@ -708,15 +708,15 @@ def _reset_args(cfg: Config, v: CVariant) -> tuple:
     u0, y0 = cfg.model.u0, cfg.model.y0
     if v.numeric_type != "fixed":
         return u0, y0
-    from .numeric import codec_of
+    from verify.binding.numeric import codec_of
 
     codec = codec_of(make_twin(cfg, v.method, "fixed"))
     return codec.u_arg(u0), codec.y_arg(y0)
 
 
 def _object_rules(c_dir: Path, v: CVariant, arm_mode: str) -> tuple[list, list[str]]:
-    """verify.objects on the host, and on the Cortex-M4F when ARM checks are on (required: must run)."""
-    from . import objects
+    """verify.coverage.objects on the host, and on the Cortex-M4F when ARM checks are on (required: must run)."""
+    from verify.coverage import objects
 
     reports, notes = [], []
     for target in ("host", "cortex-m4f") + (("cortex-m0plus",) if v.numeric_type == "fixed" else ()):
@@ -737,7 +737,7 @@ def _object_rules(c_dir: Path, v: CVariant, arm_mode: str) -> tuple[list, list[s
 def _cortex_m4(c_dir: Path, v: CVariant, arm_mode: str) -> tuple[dict | None, str]:
     if arm_mode == "off":
         return None, "off (--arm off)"
-    from . import arm as armmod
+    from verify.targets import arm as armmod
 
     try:
         rep = armmod.cortex_m4_report(c_dir, v.prefix)

@@ -1,9 +1,9 @@
 """Python twin of examples/ecu_task (main.c + ecu_task.c + can/dq250_can.c), bit for bit.
 
 The same plant (the paper's ARX model (11) in double, same operation order), the same LCG
-network, the sensor's and the valve driver's frames through :mod:`codegen.canframes` (the
+network, the sensor's and the valve driver's frames through :mod:`codegen.network.can_frames` (the
 arithmetic of the cantools-generated C), the ECU task's receiver, and the controller's twin
-(:func:`verify.twin.make_twin`, i.e. :class:`codegen.controllers.GpcController`).
+(:func:`verify.binding.twin.make_twin`, i.e. :class:`codegen.law.gpc.GpcController`).
 
     python examples/ecu_task/twin.py                         # print the twin's trace
     python examples/ecu_task/twin.py --exe build/ecu_task    # run the C, compare every tick
@@ -23,9 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen.canframes import DEFAULT_DBC, LoopFrames, f32_of_decimal, load_loop_frames
-from codegen.config import Config, load_config
-from verify.twin import REAL, UINT, make_twin
+from codegen.network.can_frames import DEFAULT_DBC, LoopFrames, f32_of_decimal, load_loop_frames
+from codegen.base.config import Config, load_config
+from verify.binding.twin import REAL, UINT, make_twin
 
 __all__ = ["TICKS", "Tick", "EcuLoopTwin", "run_c", "first_mismatch", "main"]
 

@@ -21,8 +21,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator, Sequence
 
-from verify.arm import ToolNotFoundError
-from verify.arm import find_tool as _find_tool
+from verify.targets.arm import ToolNotFoundError
+from verify.targets.arm import find_tool as _find_tool
 
 __all__ = ["Finding", "ToolResult", "StaticToolError", "ToolNotFoundError", "find_tool", "tool_version",
            "snapshot", "run"]

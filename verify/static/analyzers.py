@@ -4,7 +4,7 @@ Every ``.c`` of the folder is analysed as its own translation unit with the
 flags below (at most ``jobs`` analyzer processes at once); a diagnostic in a
 header is reported once however many files include it. Compiler warnings
 count as findings too: both tools run the front end with the warnings of
-:data:`verify.cbuild.STRICT_FLAGS` (less ``-Werror``, so that each warning is
+:data:`verify.binding.cbuild.STRICT_FLAGS` (less ``-Werror``, so that each warning is
 reported rather than stopping the run).
 
 gcc compiles each file twice, at ``-O0`` and at the shipped ``-O2``: the
@@ -44,9 +44,9 @@ import re
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from verify.cbuild import OPT_FLAGS, STRICT_FLAGS
+from verify.binding.cbuild import OPT_FLAGS, STRICT_FLAGS
 
-from . import Finding, StaticToolError, ToolResult, find_tool, run, snapshot, tool_version
+from verify.static import Finding, StaticToolError, ToolResult, find_tool, run, snapshot, tool_version
 
 __all__ = ["TIDY_CHECKS", "TIDY_FLAGS", "GCC_ANALYZER_FLAGS", "GCC_OPT_LEVELS", "run_clang_tidy", "run_gcc_analyzer",
            "parse_clang_tidy", "parse_gcc_json"]
@@ -59,7 +59,7 @@ _WARNINGS = tuple(f for f in STRICT_FLAGS if f != "-Werror")
 # The language and float semantics of the build (C99, no contraction) and its warnings.
 _COMPILE = ("-std=c99", "-ffp-contract=off", *_WARNINGS)
 TIDY_FLAGS = (f"--checks={','.join(TIDY_CHECKS)}", "--header-filter=.*", "--quiet")
-# One compile per level; the other flags are those of the build (verify.cbuild.OPT_FLAGS less its -O2).
+# One compile per level; the other flags are those of the build (verify.binding.cbuild.OPT_FLAGS less its -O2).
 GCC_OPT_LEVELS = ("-O0", "-O2")
 GCC_ANALYZER_FLAGS = (*(f for f in OPT_FLAGS if not f.startswith("-O")), *_WARNINGS, "-fanalyzer")
 # Machine-readable diagnostics; not part of what is checked.
@@ -132,7 +132,7 @@ def run_clang_tidy(c_dir: Path | str, *, clang_tidy: str = "clang-tidy-19", jobs
 
     Raises
     ------
-    verify.arm.ToolNotFoundError
+    verify.targets.arm.ToolNotFoundError
         When clang-tidy is not installed.
     StaticToolError
         When a run fails without a diagnostic or times out.
@@ -166,7 +166,7 @@ def run_gcc_analyzer(c_dir: Path | str, *, gcc: str = "gcc", jobs: int = 2, time
 
     Raises
     ------
-    verify.arm.ToolNotFoundError
+    verify.targets.arm.ToolNotFoundError
         When gcc is not installed.
     StaticToolError
         When a compile fails without a diagnostic or times out.

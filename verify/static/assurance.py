@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from . import ToolResult
+from verify.static import ToolResult
 
 __all__ = ["AssuranceReport", "assure", "assurance_markdown", "assurance_dict"]
 
@@ -40,12 +40,12 @@ def _one_line(exc: BaseException) -> str:
 
 
 def assure(c_dir: Path | str, variants: list, *, progress: Callable[[str], None] | None = None) -> AssuranceReport:
-    """Run the static checks on ``c_dir`` and the proof on each of ``variants`` (verify.twin.CVariant).
+    """Run the static checks on ``c_dir`` and the proof on each of ``variants`` (verify.binding.twin.CVariant).
 
     Never raises for a tool problem: it becomes an entry of ``failures``.
     """
-    from .analyzers import run_clang_tidy, run_gcc_analyzer
-    from .misra import run_misra
+    from verify.static.analyzers import run_clang_tidy, run_gcc_analyzer
+    from verify.static.misra import run_misra
 
     rep = AssuranceReport()
     for name, fn in (("MISRA C:2012 (cppcheck)", run_misra), ("clang-tidy", run_clang_tidy),
@@ -57,7 +57,7 @@ def assure(c_dir: Path | str, variants: list, *, progress: Callable[[str], None]
         except Exception as exc:  # noqa: BLE001 - a tool failure is a failed check, reported in one line
             rep.failures.append(f"{name}: {_one_line(exc)}")
     try:
-        from .proof import prove
+        from verify.static.proof import prove
     except ImportError as exc:  # pragma: no cover - the proof module ships with the package
         rep.failures.append(f"proof: {_one_line(exc)}")
         return rep

@@ -9,7 +9,7 @@ addon, its bug checks) are findings too, under ``cppcheck:<id>``.
 
 A finding is *documented* when the deviation record beside the C
 (``MISRA_DEVIATIONS.md``, written by ``codegen build``, see
-:mod:`codegen.deviations`) lists its rule and ``file:line``; a listed
+:mod:`codegen.emit.deviations`) lists its rule and ``file:line``; a listed
 location without a finding is *stale*. The check passes with neither an
 undocumented finding nor a stale entry.
 """
@@ -20,9 +20,9 @@ import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from codegen.deviations import RECORD_NAME
+from codegen.emit.deviations import RECORD_NAME
 
-from . import Finding, StaticToolError, ToolResult, find_tool, run, snapshot, tool_version
+from verify.static import Finding, StaticToolError, ToolResult, find_tool, run, snapshot, tool_version
 
 __all__ = ["MISRA_FLAGS", "read_record", "parse_xml", "run_misra"]
 
@@ -102,7 +102,7 @@ def run_misra(c_dir: Path | str, *, record: Path | str | None = None, rule_texts
 
     Raises
     ------
-    verify.arm.ToolNotFoundError
+    verify.targets.arm.ToolNotFoundError
         When cppcheck is not installed.
     StaticToolError
         When cppcheck fails or its output cannot be read.

@@ -63,7 +63,7 @@ u_max] counts, every ``yh`` within [Y_COUNT_MIN, Y_COUNT_MAX], every ``duh``
 within +-(u_max - u_min), ``u_prev`` within the limits, ``r_prev`` an
 accepted setpoint or a reset's y0, the row and the delay; for the buffered
 receiver every stored sample within the y range and ``yb_pos``. Those are
-the ranges the accumulator bound of :mod:`codegen.fixed` assumes, so EVA's
+the ranges the accumulator bound of :mod:`codegen.design.fixed_formats` assumes, so EVA's
 0 alarms under :data:`FIXED_WARN_FLAGS` (no signed overflow, in the
 accumulator or anywhere; no shift of a negative value, left or right, nor by
 too much; no division by zero; no wrap-around; no downcast that does not
@@ -109,9 +109,9 @@ from pathlib import Path
 
 import jinja2
 
-from verify.cbuild import find_prefixes
+from verify.binding.cbuild import find_prefixes
 
-from . import StaticToolError, find_tool
+from verify.static import StaticToolError, find_tool
 
 __all__ = ["EVA_FLAGS", "FIXED_WARN_FLAGS", "FLOAT_PROVERS", "WARN_FLAGS", "WINDOW_PROVERS", "Property",
            "ProofError", "ProofResult", "Variant", "harness_text", "prove", "read_variant"]
@@ -222,7 +222,7 @@ def read_variant(c_dir: Path | str, prefix: str | None = None) -> Variant:
 
 
 def _names(prefix: str) -> dict[str, str]:
-    """The generated names the harness uses: the prefix plus codegen.render's suffixes."""
+    """The generated names the harness uses: the prefix plus codegen.emit.context's suffixes."""
     lower = ("real_t", "in_t", "out_t", "instance_t", "init", "reset", "step", "tables", "mul", "sub", "add",
              "div", "is_finite", "window_push", "window_estimate", "real_max",
              "rescale", "in_range", "div_round", "buffer_slot")

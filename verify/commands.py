@@ -1,0 +1,113 @@
+"""The verifier's subcommand of the `codegen` command line (`codegen verify`), added through the `codegen.commands` entry point."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from codegen.base.errors import CodegenError
+from codegen.cli import EXIT_FAIL, EXIT_OK, load, warn
+
+__all__ = ["cmd_verify", "register"]
+
+
+def cmd_verify(args) -> int:
+    """`codegen verify`: the folder's C against the design, or an image's table (--elf/--hex)."""
+    from codegen.base.limits import check_flag
+
+    cfg = load(args)
+    if args.elf is not None or args.hex is not None:
+        return _verify_image(args, cfg)
+    if args.long < 0:
+        raise CodegenError(f"--long: must be >= 0 samples (got {args.long})")
+    check_flag("--long", args.long, "verify --long")
+    check_flag("--batch", args.batch, "verify --batch")
+    if args.batch < 0:
+        raise CodegenError(f"--batch: must be >= 0 instances (got {args.batch})")
+    from codegen.base.files import check_output
+
+    check_output(args.out, folder=True)
+    from verify.report import report_files, summary_table
+    from verify.suite import verify_c_dir
+
+    from codegen.base.files import write_files_atomic
+
+    if args.long < 100_000:
+        warn(f"--long {args.long}: the long run is shorter than the 100,000 samples the verification asks for")
+    targets = None if args.target is None else tuple(t.strip() for t in args.target.split(",") if t.strip())
+    if targets == ():
+        raise CodegenError(f"--target: names no target (got {args.target!r})")
+    rep = verify_c_dir(cfg, args.c_dir, arm=args.arm, long_n=args.long, update_golden=args.update_golden,
+                       targets=targets, static=args.static == "on", traces=args.mdf, batch=args.batch)
+    if args.static == "off":
+        rep.notes.append("static rules and proof not run (--static off)")
+    sys.stdout.write(summary_table(rep))
+    files = report_files(rep, args.out)
+    if args.mdf:
+        from verify.sil.traces import sil_traces
+
+        from codegen.base.mdf import mdf_bytes
+
+        groups = [g for v in rep.variants for g in sil_traces(v.variant.prefix, v.traces, cfg.T,
+                                                               cfg.model.y_unit, cfg.model.u_unit)]
+        files[Path(args.out) / "traces.mf4"] = mdf_bytes(groups)
+    write_files_atomic(files)
+    print(f"wrote {', '.join(str(p) for p in files)}")
+    return EXIT_OK if rep.ok else EXIT_FAIL
+
+
+def _verify_image(args, cfg) -> int:
+    # Image mode: the table of a linked or flashed image against the design; no SIL run.
+    from verify.regression.image import check_image, image_markdown
+
+    from codegen.base.files import write_files_atomic
+
+    address = None
+    if args.table_address is not None:
+        try:
+            address = int(args.table_address, 0)
+        except ValueError:
+            raise CodegenError(f"--table-address: not an integer address (got {args.table_address!r})") from None
+    if args.hex is not None:
+        rep = check_image(cfg, args.hex, table_address=address, elf_for_address=args.elf)
+    else:
+        rep = check_image(cfg, args.elf)
+    text = image_markdown(rep)
+    sys.stdout.write(text)
+    out = Path(args.out) / "image_report.md"
+    write_files_atomic({out: text})
+    print(f"wrote {out}")
+    return EXIT_OK if rep.ok else EXIT_FAIL
+
+
+def register(add) -> None:
+    """Add `codegen verify` to the command line (``add`` as in :mod:`codegen.cli`)."""
+    p = add("verify", cmd_verify, "verify the generated C bit for bit against the design in closed loop")
+    p.add_argument("--c-dir", type=Path, default=Path("generated_c"),
+                   help="folder of the generated C to verify (default: generated_c)")
+    p.add_argument("--out", type=Path, default=Path("verify_report"),
+                   help="report folder (default: verify_report)")
+    p.add_argument("--arm", choices=("auto", "require", "off"), default="auto",
+                   help="replay on ARM under qemu-arm: when installed (default), required, or not at all")
+    p.add_argument("--long", type=int, default=100_000, metavar="N",
+                   help="samples of the long run (default: 100000)")
+    p.add_argument("--batch", type=int, default=0, metavar="M",
+                   help="also run every scenario over M network seeds, M instances of the C per call against "
+                        "the array twin (float variants; default 0: not run)")
+    p.add_argument("--target", default=None, metavar="LIST",
+                   help="where the C runs besides the host: comma-separated among armv7, cortex-m4f, cortex-m7, "
+                        "cortex-m3, cortex-m0 (default: all; --arm says whether missing tools skip or fail)")
+    p.add_argument("--update-golden", action="store_true",
+                   help="rewrite verify/golden/ from this run when every check passes")
+    p.add_argument("--mdf", action="store_true",
+                   help="also write traces.mf4 (ASAM MDF 4.10): every SIL run's inputs, the C's outputs, the plant")
+    p.add_argument("--static", choices=("on", "off"), default="on",
+                   help="MISRA C:2012, clang-tidy, gcc -fanalyzer and the Frama-C proof of the folder (default: "
+                        "on; off skips them for quick iterations)")
+    p.add_argument("--elf", type=Path, default=None, metavar="FIRMWARE.elf",
+                   help="image mode: compare the gain table in this linked image with the design, bit for bit "
+                        "(no SIL run); with --hex, only the table's address is taken from it")
+    p.add_argument("--hex", type=Path, default=None, metavar="FILE",
+                   help="image mode: an Intel HEX or S-record file of the calibration area (as INCA/CANape write it)")
+    p.add_argument("--table-address", default=None, metavar="ADDR",
+                   help="where the table starts in --hex (default: the --elf symbol, else the file's lowest address)")
