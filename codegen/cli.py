@@ -39,6 +39,15 @@ def load(args, path=None):
     return cfg
 
 
+def cmd_init(args) -> int:
+    from codegen.base.starter import init_project
+
+    for path in init_project(args.folder):
+        print(f"wrote {path}")
+    print(f"next: codegen build{'' if Path(args.folder) == Path('.') else f' (in {args.folder})'}, then codegen verify")
+    return EXIT_OK
+
+
 def cmd_design(args) -> int:
     cfg = load(args)
     from codegen.design.design_json import build_design, design_to_json
@@ -360,7 +369,7 @@ def _print_fixed_formats(cfg, all_variants: bool) -> None:
 
     for method, prefix, nt in typed_variants(cfg, all_variants):
         if nt == "fixed":
-            for line in fixed_design(cfg, design_method(cfg, method, check=False, analyse=False).table)[2]:
+            for line in fixed_design(cfg, design_method(cfg, method, check=False, analyse=False).table).derivation:
                 print(f"fixed point {prefix}: {line}")
 
 
@@ -399,10 +408,16 @@ def _parser() -> argparse.ArgumentParser:
 
     def add(name: str, func, help_text: str) -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=help_text, description=help_text)
-        p.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
-                       help=f"design configuration (default: {DEFAULT_CONFIG})")
+        p.add_argument("--config", type=Path, default=None,
+                       help=f"design configuration (default: {DEFAULT_CONFIG}; `codegen init` writes one)")
         p.set_defaults(func=func)
         return p
+
+    p = sub.add_parser("init", help="write a starter project (the shipped configs, the DBC, a README stub) into a folder",
+                       description="write a starter project (the shipped configs, the DBC, a README stub) into a folder")
+    p.add_argument("folder", nargs="?", type=Path, default=Path("."), metavar="DIR",
+                   help="folder of the new project (default: the current folder); nothing in it is replaced")
+    p.set_defaults(func=cmd_init)
 
     p = add("design", cmd_design, "design the GPC for every delay and write design.json")
     p.add_argument("--out", type=Path, default=Path("design.json"), help="output file (default: design.json)")
@@ -497,6 +512,12 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``codegen`` console script; returns the exit status."""
     args = _parser().parse_args(argv)
     _said.clear()
+    if hasattr(args, "config") and args.config is None:
+        args.config = DEFAULT_CONFIG
+        if not DEFAULT_CONFIG.exists() and args.command != "campaign":  # a campaign spec names its config
+            print(f"codegen: error: {DEFAULT_CONFIG}: no such file here; run `codegen init` to write a starter "
+                  f"project into this folder, or give --config FILE", file=sys.stderr)
+            return EXIT_USAGE
     with warnings.catch_warnings():
         # Floating-point warnings of numpy: every result is checked for finiteness where it matters,
         # so they add nothing but lines. Any other warning is said in one line.

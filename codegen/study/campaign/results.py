@@ -31,7 +31,7 @@ __all__ = ["ID_COLUMNS", "chunk_path", "run_id", "columns", "encode_chunk", "rea
 
 MANIFEST = "manifest.json"
 ID_COLUMNS = ("run_id", "variant", "controller", "network", "scenario", "run", "seed", "chunk", "equilibrium", "y0_m")
-_META_KEY = b"codegen.study.campaign"
+_META_KEY = b"codegen.campaign"
 
 
 def chunk_path(out_dir: Path | str, index: int) -> Path:
