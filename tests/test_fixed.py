@@ -59,7 +59,8 @@ def test_div_round_is_the_exact_rounded_quotient(num, den, rounding):
 def test_formats_fit_and_the_sum_cannot_overflow(word, acc, method):
     cfg = _cfg(word, acc)
     table = design_method(cfg, method, check=False, analyse=False).table
-    fmt, qt, lines = fixed_design(cfg, table)
+    fd = fixed_design(cfg, table)
+    fmt, qt, lines = fd.formats, fd.table, fd.derivation
     wmax = (1 << (word - 1)) - 1
     for row_s, t, row_r in zip(qt.S, qt.T, qt.R):
         assert t == sum(row_s)  # exact zero steady-state error by construction
@@ -231,7 +232,8 @@ def test_design_json_and_build_carry_the_derivation(tmp_path):
                    check=True, capture_output=True, cwd=ROOT)
     fp = json.loads(out.read_text())["fixed_point"]
     cfg = load_config(path)
-    fmt, qt, lines = fixed_design(cfg, design_method(cfg, "gain_scheduled", check=False, analyse=False).table)
+    fd = fixed_design(cfg, design_method(cfg, "gain_scheduled", check=False, analyse=False).table)
+    fmt, qt, lines = fd.formats, fd.table, fd.derivation
     assert fp["derivation"] == list(lines) and fp["shift"] == fmt.shift
     assert [r["T"] for r in fp["counts"]["rows"]] == list(qt.T)
     proc = subprocess.run([sys.executable, "-m", "codegen", "build", "--config", str(path), "--out",

@@ -23,7 +23,7 @@ from codegen.emit.build import render_files
 from codegen.base.config import load_config
 from codegen.design.methods import METHODS, design_method
 from codegen.base.cnames import RenderError, check_prefix, file_names
-from codegen.emit.context import c_real, c_real_literal, render_context, render_variant
+from codegen.emit.context import VariantDesign, c_real, c_real_literal, render_context, render_variant
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "dq250.toml"
@@ -106,9 +106,9 @@ def test_a_prefix_too_long_for_every_external_name_is_rejected():
     md = design_method(_cfg(), "average", check=False, analyse=False)
     kw = dict(method="average", scheduled=False, numeric_type="float32", u_min=0.0, u_max=12.0, u0=0.0,
               y0=0.0, window=10, tau_source="message", d_min=0, d_max=12, lam=1e-4)
-    render_context(md.table, prefix="x" * 24, **kw)
+    render_context(VariantDesign(md.table, prefix="x" * 24, **kw))
     with pytest.raises(RenderError, match="at most 24 characters"):
-        render_context(md.table, prefix="x" * 24 + "_avg", **kw)  # as `--all` would name it
+        render_context(VariantDesign(md.table, prefix="x" * 24 + "_avg", **kw))  # as `--all` would name it
 
 
 def test_prefix_is_validated_when_rendering():
@@ -207,11 +207,47 @@ def test_variants_differ_only_where_the_method_does():
     assert "inst->row = 0u;" in avg
 
 
+def _declared(header: str, names: dict):
+    """(integer macros in order, {struct: [(name, type, count, comment)]}) read back from a rendered header."""
+    macros = [(m.group(1), int(m.group(2))) for m in re.finditer(r"^#define (\w+) (\d+)u$", header, re.M)]
+    values = dict(macros)
+    structs = {}
+    for key in ("instance_t", "out_t"):
+        m = re.search(r"^typedef struct \{\n((?:[^}\n]*\n)*?)\} " + re.escape(names[key]) + ";$", header, re.M)
+        assert m is not None, key
+        fields = []
+        for line in m.group(1).rstrip("\n").splitlines():
+            f = re.match(r"\s+(\w+) (\w+)(?:\[(\w+)\])?;\s*/\*\*< (.*?) \*/\s*\Z", line)
+            assert f is not None, line
+            ctype = "real" if f.group(1) == names["real_t"] else f.group(1)
+            count = None if f.group(3) is None else values[f.group(3)]
+            fields.append((f.group(2), ctype, count, f.group(4)))
+        structs[key] = fields
+    return macros, structs
+
+
+@pytest.mark.parametrize("numeric_type", ["float32", "float64", "fixed"])
+def test_the_context_layout_is_what_the_rendered_header_declares(numeric_type):
+    """The A2L describes the C from ctx["layout"]: it must be the header's macros, bits and members exactly."""
+    from codegen.emit.build import typed_variants, variant_context
+
+    cfg = _cfg(numeric_type)
+    for method, prefix, nt in typed_variants(cfg, True, numeric_type):
+        ctx = variant_context(cfg, method, prefix, numeric_type=nt, analyse=False)
+        lay, names = ctx["layout"], ctx["names"]
+        macros, structs = _declared(render_variant(ctx)[ctx["files"]["h"]], names)
+        assert list(lay.constants) == macros, prefix
+        status = prefix.upper() + "_STATUS_"
+        assert list(lay.status_bits) == sorted((v, k[len(status):]) for k, v in macros if k.startswith(status))
+        for key, fields in (("instance_t", lay.instance), ("out_t", lay.outputs)):
+            assert [(f.name, f.ctype, f.count, f.doc) for f in fields] == structs[key], (prefix, key)
+
+
 def test_strict_undefined_turns_a_missing_value_into_an_error():
     md = design_method(_cfg(), "average", check=False, analyse=False)
-    ctx = render_context(md.table, method="average", scheduled=False, prefix="clutch_gpc",
-                         numeric_type="float32", u_min=0.0, u_max=12.0, u0=0.0, y0=0.0, window=10,
-                         tau_source="message", d_min=0, d_max=12, lam=1e-4)
+    ctx = render_context(VariantDesign(md.table, method="average", scheduled=False, prefix="clutch_gpc",
+                                       numeric_type="float32", u_min=0.0, u_max=12.0, u0=0.0, y0=0.0, window=10,
+                                       tau_source="message", d_min=0, d_max=12, lam=1e-4))
     del ctx["n_du"]
     with pytest.raises(RenderError, match="n_du"):
         render_variant(ctx)

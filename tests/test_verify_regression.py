@@ -241,8 +241,8 @@ def test_the_filtered_law_is_the_rst_law_on_its_own_history(paper_t, ident_t, wh
     run = run_loop(rg.design_controller(cfg, method, md), make_plant(cfg), sc, u0=cfg.model.u0, y0=cfg.model.y0)
     rec, row = run.states, run.rows
     assert run.saturated.any() and (method == "buffered" or np.unique(row).size > 1)
-    du, mag = rg._rst_form(tab, row, rec["yh"], rec["duh_before"], rec["r"])
-    u_rst = rg._clamp(rec["u_before"] + du, cfg.actuator.u_min, cfg.actuator.u_max)
+    du, mag = rg.rst_form(tab, row, rec["yh"], rec["duh_before"], rec["r"])
+    u_rst = rg.clamp_voltage(rec["u_before"] + du, cfg.actuator.u_min, cfg.actuator.u_max)
     x = (tab.cT[row] * np.abs(rec["r"]) + np.sum(tab.cS[row] * np.abs(rec["yh"]), axis=1)
          + np.sum(tab.cR[row] * np.abs(rec["duh_before"]), axis=1))
     g = rg.gamma_n(1 + tab.n_y + tab.n_du, rg.UNIT_ROUNDOFF["float64"])

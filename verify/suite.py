@@ -563,7 +563,8 @@ def _regress_fixed(cfg, md, tab, sc, plant, run, v, res: ScenarioResult, links, 
 
     from verify.regression import fixed_bounds as fr
 
-    fmt, qt, _ = fixed_design(cfg, md.table)
+    fd = fixed_design(cfg, md.table)
+    fmt, qt = fd.formats, fd.table
     res.per_step = fr.per_step_fixed(tab, fmt, qt, run.states, run.init_state, a.u_min, a.u_max)
     here = {"name": "C fixed", "run": _sil_as_loop(run, sc, fmt.u.lsb),
             "eps": fr.eps_of_fixed_run(tab, fmt, qt, run.states, run.init_state)}
@@ -620,7 +621,7 @@ def _coverage(vr: VariantResult, b, twin, md, cfg: Config, runs: dict, probe: Pr
     if vr.variant.numeric_type == "fixed":
         from codegen.design.fixed_formats import fixed_design
 
-        fixed = fixed_design(cfg, md.table)[:2]
+        fixed = fixed_design(cfg, md.table)
     scale = abs(cfg.compare.step) or 1e-3
     for name, u0, y0, seq in cv.directed_vectors(twin, cfg.model.u0, cfg.model.y0, scale):
         recs.append(record(name, u0, y0, seq))

@@ -74,9 +74,10 @@ def _fixed_point(cfg: Config, rows) -> dict:
     from codegen.design.fixed_formats import fixed_design
 
     with in_config(cfg.source):
-        fmt, qt, lines = fixed_design(cfg, RstTable.from_rows(rows))
-    out = fmt.as_dict()
-    out["derivation"] = list(lines)
+        fd = fixed_design(cfg, RstTable.from_rows(rows))
+    qt = fd.table
+    out = fd.formats.as_dict()
+    out["derivation"] = list(fd.derivation)
     out["counts"] = {"u_min": qt.u_min, "u_max": qt.u_max, "u0": qt.u0, "y0": qt.y0,
                      "rows": [{"d": d, "T": t, "S": list(sq), "R": list(rq)}
                               for d, t, sq, rq in zip(qt.d, qt.T, qt.S, qt.R)]}

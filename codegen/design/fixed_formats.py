@@ -45,7 +45,9 @@ __all__ = [
     "QFormat",
     "FixedFormats",
     "FixedTable",
+    "FixedDesign",
     "derive_formats",
+    "fixed_design",
     "quantise_table",
     "rescale",
     "div_round",
@@ -315,12 +317,38 @@ def signal_ranges(cfg) -> tuple[tuple[float, float], tuple[float, float], str]:
     return y, r, how
 
 
-def fixed_design(cfg, table) -> tuple[FixedFormats, FixedTable, tuple[str, ...]]:
-    """(formats, quantised table, derivation lines) of ``table`` under ``cfg``'s ``[codegen.fixed]``."""
+@dataclass(frozen=True)
+class FixedDesign:
+    """The fixed-point design of one table: its formats, its quantised table, and how the formats were derived."""
+
+    formats: FixedFormats
+    table: FixedTable
+    derivation: tuple[str, ...]  # one line each: the signal ranges used, then the steps of derive_formats
+
+
+def fixed_design(cfg, table: RstTable) -> FixedDesign:
+    """The formats, quantised table and derivation lines of ``table`` under ``cfg``'s ``[codegen.fixed]``.
+
+    Parameters
+    ----------
+    cfg : Config
+        Its ``fixed``, ``actuator`` and ``model`` sections are read.
+    table : RstTable
+        The float design's rows.
+
+    Returns
+    -------
+    FixedDesign
+
+    Raises
+    ------
+    FixedError
+        When no formats fit (see :func:`derive_formats`, :func:`signal_ranges`).
+    """
     fx, a, m = cfg.fixed, cfg.actuator, cfg.model
     y_range, r_range, how = signal_ranges(cfg)
     fmt = derive_formats(table, word=fx.word_length, acc=fx.accumulator, rounding=fx.rounding,
                          y_range=y_range, r_range=r_range, u_min=a.u_min, u_max=a.u_max)
     qt = quantise_table(table, fmt, u_min=a.u_min, u_max=a.u_max, u0=m.u0, y0=m.y0)
     lines = (f"y_range {list(y_range)}, r_range {list(r_range)} ({how})",) + fmt.derivation
-    return fmt, qt, lines
+    return FixedDesign(fmt, qt, lines)

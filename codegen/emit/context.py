@@ -16,6 +16,7 @@ import hashlib
 import json
 import math
 import struct
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable
 
@@ -25,7 +26,9 @@ import numpy as np
 from codegen import __version__
 from codegen.base.resources import package_path
 from codegen.base.cnames import GENERATED_FILES, RenderError, file_names, generated_names
-from codegen.law.gpc import TAU_MAX, WINDOW_MAX
+from codegen.law.gpc import (STATUS_BUFFER_GAP, STATUS_DELAY_CLAMPED, STATUS_MEASUREMENT_MISSING,
+                             STATUS_NONFINITE_INPUT, STATUS_RESET_FALLBACK, STATUS_SATURATED, TAU_MAX, WINDOW_MAX)
+from codegen.law.gpc_fixed import STATUS_INPUT_RANGE
 from codegen.design.rst_table import RstTable
 from codegen.emit.deviations import RULES, deviations
 
@@ -38,6 +41,13 @@ __all__ = [
     "c_real",
     "c_real_literal",
     "file_names",
+    "CField",
+    "HeaderLayout",
+    "VariantDesign",
+    "coefficient_lines",
+    "design_digest",
+    "design_part",
+    "header_layout",
     "render_context",
     "render_deviation_record",
     "render_variant",
@@ -136,29 +146,22 @@ def c_real(value, numeric_type: str) -> str:
 
 # --- context ------------------------------------------------------------------
 
-def _lines(values: Iterable[float], per_line: int) -> list[list[float]]:
-    values = list(values)
-    return [values[i:i + per_line] for i in range(0, len(values), per_line)] or [[]]
+@dataclass(frozen=True)
+class VariantDesign:
+    """One variant to render: the designed table and everything the C fixes besides it.
 
-
-def render_context(table: RstTable, *, method: str, scheduled: bool, prefix: str, numeric_type: str,
-                   u_min: float, u_max: float, u0: float, y0: float, window: int, tau_source: str,
-                   d_min: int, d_max: int, lam: float, buffer_delay: int | None = None,
-                   unroll: bool | None = None) -> dict:
-    """Everything the templates see, decided and rounded here.
-
-    Parameters
+    Attributes
     ----------
     table : RstTable
         The method's rows (from :func:`codegen.design.methods.design_method`).
     method : str
-        ``gain_scheduled``, ``average`` or ``identification`` (for comments).
+        ``gain_scheduled``, ``average``, ``identification`` or ``buffered`` (for comments).
     scheduled : bool
         Select the row from d̂ each sample (gain scheduling); else row 0.
     prefix : str
-        Prefix of every generated C name (validated).
+        Prefix of every generated C name (validated when rendered).
     numeric_type : str
-        ``float32`` or ``float64``.
+        ``float32``, ``float64`` or ``fixed`` (see :func:`codegen.emit.fixed_context.fixed_render_context`).
     u_min, u_max, u0, y0 : float
         Saturation limits and the operating point ``_init`` resets to.
     window, tau_source, d_min, d_max : int, str, int, int
@@ -171,12 +174,133 @@ def render_context(table: RstTable, *, method: str, scheduled: bool, prefix: str
         Emit the step's sums unrolled (True) or as loops (False); None:
         unrolled when n_y + n_du <= :data:`UNROLL_LIMIT`. Both forms do the
         same operations in the same order.
+    """
+
+    table: RstTable
+    method: str
+    scheduled: bool
+    prefix: str
+    numeric_type: str
+    u_min: float
+    u_max: float
+    u0: float
+    y0: float
+    window: int
+    tau_source: str
+    d_min: int
+    d_max: int
+    lam: float
+    buffer_delay: int | None = None
+    unroll: bool | None = None
+
+
+@dataclass(frozen=True)
+class CField:
+    """One member of a generated struct, as the header declares it."""
+
+    name: str
+    ctype: str          # "real" (the variant's <prefix>_real_t), "uint16_t", "uint32_t" or "bool"
+    count: int | None   # array length; None: a scalar
+    doc: str            # the header's /**< ... */ comment
+
+
+@dataclass(frozen=True)
+class HeaderLayout:
+    """What the rendered header declares for the application and the calibration tools.
+
+    ``constants`` are the integer macros ``#define <NAME> <value>u`` in header
+    order (full C names), ``status_bits`` the ``(value, bit name)`` of every
+    ``<PREFIX>_STATUS_<bit>`` in order of value, ``instance`` and ``outputs`` the
+    members of ``<prefix>_instance_t`` and ``<prefix>_out_t`` in order.
+    """
+
+    constants: tuple[tuple[str, int], ...]
+    status_bits: tuple[tuple[int, str], ...]
+    instance: tuple[CField, ...]
+    outputs: tuple[CField, ...]
+
+
+def coefficient_lines(values: Iterable[float], per_line: int) -> list[list[float]]:
+    """``values`` in lines of ``per_line`` (the tables' initialiser layout); one empty line for no values."""
+    values = list(values)
+    return [values[i:i + per_line] for i in range(0, len(values), per_line)] or [[]]
+
+
+def _check_design(v: VariantDesign) -> None:
+    """Refuse a variant the templates cannot render (RenderError, one line)."""
+    if v.numeric_type not in NUMERIC_TYPES:
+        raise RenderError(f"numeric_type must be one of {', '.join(NUMERIC_TYPES)} (got {v.numeric_type!r})")
+    if v.method not in VARIANT_SUFFIXES:
+        raise RenderError(f"method must be one of {', '.join(VARIANT_SUFFIXES)} (got {v.method!r})")
+    generated_names(v.prefix)  # validates the prefix
+    table, window, d_min, d_max, buffer_delay = v.table, v.window, v.d_min, v.d_max, v.buffer_delay
+    n_rows, n_y, n_du = len(table.d), table.n_y, table.n_du
+    if n_y < 1 or n_du < 1:
+        raise RenderError(f"the C needs n_y >= 1 and n_du >= 1 (got n_y = {n_y}, n_du = {n_du}): "
+                          "C99 has no zero-length arrays")
+    if not 1 <= window <= WINDOW_MAX:
+        raise RenderError(f"window N must be in 1..{WINDOW_MAX} (got {window})")
+    if v.tau_source not in ("message", "age"):
+        raise RenderError(f"tau_source must be 'message' or 'age' (got {v.tau_source!r})")
+    if not 0 <= d_min <= d_max <= 2 * TAU_MAX:
+        raise RenderError(f"delay range must satisfy 0 <= d_min <= d_max <= {2 * TAU_MAX} "
+                          f"(got {d_min}..{d_max})")
+    if v.scheduled and tuple(table.d) != tuple(range(d_min, d_max + 1)):
+        raise RenderError(f"a scheduled table needs one row per delay {d_min}..{d_max} (got d = {table.d})")
+    if not v.scheduled and n_rows != 1:
+        raise RenderError(f"an unscheduled method has one row (got {n_rows})")
+    if (buffer_delay is not None) != (v.method == "buffered"):
+        raise RenderError("buffer_delay is given exactly for the buffered method")
+    if buffer_delay is not None and (v.scheduled or not 0 <= buffer_delay <= 1000):
+        raise RenderError(f"the buffered method has one row and 0 <= d_b <= 1000 (got {buffer_delay})")
+    for r, row in enumerate(table.R):
+        if float(row[0]) != 1.0:
+            raise RenderError(f"row {r}: R[0] must be 1 (got {row[0]!r})")
+
+
+def _rounded(values, numeric_type: str) -> list[float]:
+    """Every coefficient rounded once to the C's type, as GpcController(dtype=...) does."""
+    arr = np.asarray(values, dtype=np.float64)
+    if not np.all(np.isfinite(arr)):
+        raise RenderError("the design holds a non-finite coefficient")
+    out = arr.astype(NUMERIC_TYPES[numeric_type][3])
+    if not np.all(np.isfinite(out)):
+        raise RenderError(f"a coefficient overflows {numeric_type} (gains of order 1/B: a model gain "
+                          f"or a lambda too small for this type)", field="model.B")
+    return out.astype(np.float64).tolist()
+
+
+def design_part(v: VariantDesign, numbers: dict) -> dict:
+    """The part of a variant that :func:`design_digest` hashes: its scalars, then ``numbers``.
+
+    ``numbers`` holds the values as the C stores them: ``u_min``, ``u_max``,
+    ``u0``, ``y0``, ``T``, ``S``, ``R`` (the float variant's rounded reals, the
+    fixed-point variant's counts, which also adds its ``fixed`` formats). The
+    digest sorts the keys, so their order here is not part of it.
+    """
+    t = v.table
+    design = {"method": v.method, "numeric_type": v.numeric_type, "scheduled": bool(v.scheduled),
+              "tau_source": v.tau_source, "window": int(v.window), "d_min": int(v.d_min), "d_max": int(v.d_max),
+              "n_y": t.n_y, "n_du": t.n_du, "d": [int(d) for d in t.d], **numbers}
+    if v.buffer_delay is not None:
+        design["buffer_delay"] = int(v.buffer_delay)
+    return design
+
+
+def render_context(v: VariantDesign) -> dict:
+    """Everything the templates see for a float variant, decided and rounded here.
+
+    Parameters
+    ----------
+    v : VariantDesign
+        The variant; ``numeric_type`` ``float32`` or ``float64``.
 
     Returns
     -------
     dict
         The render context; ``ctx["sha256"]`` is the SHA-256 of its
-        normalised design part (see :func:`_design_digest`).
+        normalised design part (see :func:`design_digest`), ``ctx["layout"]``
+        the :class:`HeaderLayout` the header declares.
 
     Raises
     ------
@@ -184,119 +308,132 @@ def render_context(table: RstTable, *, method: str, scheduled: bool, prefix: str
         On an invalid prefix or name, a non-finite number, or a table the C
         cannot represent.
     """
-    if numeric_type not in NUMERIC_TYPES:
-        raise RenderError(f"numeric_type must be one of {', '.join(NUMERIC_TYPES)} (got {numeric_type!r})")
-    if method not in VARIANT_SUFFIXES:
-        raise RenderError(f"method must be one of {', '.join(VARIANT_SUFFIXES)} (got {method!r})")
-    names = generated_names(prefix)
-    c_type, size, _, np_type = NUMERIC_TYPES[numeric_type]
-    n_rows, n_y, n_du = len(table.d), table.n_y, table.n_du
-    if n_y < 1 or n_du < 1:
-        raise RenderError(f"the C needs n_y >= 1 and n_du >= 1 (got n_y = {n_y}, n_du = {n_du}): "
-                          "C99 has no zero-length arrays")
-    if not 1 <= window <= WINDOW_MAX:
-        raise RenderError(f"window N must be in 1..{WINDOW_MAX} (got {window})")
-    if tau_source not in ("message", "age"):
-        raise RenderError(f"tau_source must be 'message' or 'age' (got {tau_source!r})")
-    if not 0 <= d_min <= d_max <= 2 * TAU_MAX:
-        raise RenderError(f"delay range must satisfy 0 <= d_min <= d_max <= {2 * TAU_MAX} "
-                          f"(got {d_min}..{d_max})")
-    if scheduled and tuple(table.d) != tuple(range(d_min, d_max + 1)):
-        raise RenderError(f"a scheduled table needs one row per delay {d_min}..{d_max} (got d = {table.d})")
-    if not scheduled and n_rows != 1:
-        raise RenderError(f"an unscheduled method has one row (got {n_rows})")
-    if (buffer_delay is not None) != (method == "buffered"):
-        raise RenderError("buffer_delay is given exactly for the buffered method")
-    if buffer_delay is not None and (scheduled or not 0 <= buffer_delay <= 1000):
-        raise RenderError(f"the buffered method has one row and 0 <= d_b <= 1000 (got {buffer_delay})")
-    for r, row in enumerate(table.R):
-        if float(row[0]) != 1.0:
-            raise RenderError(f"row {r}: R[0] must be 1 (got {row[0]!r})")
-
-    # Round every coefficient once, as GpcController(dtype=...) does.
-    def rounded(values) -> list[float]:
-        arr = np.asarray(values, dtype=np.float64)
-        if not np.all(np.isfinite(arr)):
-            raise RenderError("the design holds a non-finite coefficient")
-        out = arr.astype(np_type)
-        if not np.all(np.isfinite(out)):
-            raise RenderError(f"a coefficient overflows {numeric_type} (gains of order 1/B: a model gain "
-                              f"or a lambda too small for this type)", field="model.B")
-        return out.astype(np.float64).tolist()
-
-    T = rounded(table.T)
-    S = rounded(table.S)
-    R = rounded([row[1:] for row in table.R])
-    u_min_r, u_max_r, u0_r, y0_r = rounded([u_min, u_max, u0, y0])
+    _check_design(v)
+    table, numeric_type = v.table, v.numeric_type
+    T, S = _rounded(table.T, numeric_type), _rounded(table.S, numeric_type)
+    R = _rounded([row[1:] for row in table.R], numeric_type)
+    u_min, u_max, u0, y0 = _rounded([v.u_min, v.u_max, v.u0, v.y0], numeric_type)
     per_line = 4 if numeric_type == "float32" else 3
-    rows = [{"d": int(d), "t": t, "s_lines": _lines(s, per_line), "r_lines": _lines(r, per_line)}
-            for d, t, s, r in zip(table.d, T, S, R)]
-    design = {
-        "method": method,
-        "numeric_type": numeric_type,
-        "scheduled": bool(scheduled),
-        "tau_source": tau_source,
-        "window": int(window),
-        "d_min": int(d_min),
-        "d_max": int(d_max),
-        "n_y": n_y,
-        "n_du": n_du,
-        "u_min": u_min_r,
-        "u_max": u_max_r,
-        "u0": u0_r,
-        "y0": y0_r,
-        "d": [int(d) for d in table.d],
-        "T": T,
-        "S": S,
-        "R": R,
-    }
-    if buffer_delay is not None:
-        design["buffer_delay"] = int(buffer_delay)
-    real_max = float(np.finfo(np_type).max)
-    # Short histories are unrolled (the loop overhead would double the step's
-    # cost); long ones stay loops, with the shift fused into the sum.
-    if unroll is None:
-        unroll = n_y + n_du <= UNROLL_LIMIT
-    unroll = bool(unroll)
-    table_bytes = size * (4 + n_rows * (1 + n_y + n_du))
-    return {
-        "tool": f"codegen {__version__}",
-        "sha256": _design_digest(design),
-        "numeric_type": numeric_type,
-        "method": method,
-        "lam_text": c_real_literal(lam, "float64"),
-        "prefix": prefix,
-        "names": names,
-        "files": dict(zip(("h", "c", "tables_h", "tables_c"), file_names(prefix))),
+    rows = [{"d": int(d), "t": t, "s_lines": coefficient_lines(s, per_line),
+             "r_lines": coefficient_lines(r, per_line)} for d, t, s, r in zip(table.d, T, S, R)]
+    ctx = _shape_context(v)
+    c_type, size, _, np_type = NUMERIC_TYPES[numeric_type]
+    ctx.update({
+        "sha256": design_digest(design_part(v, {"u_min": u_min, "u_max": u_max, "u0": u0, "y0": y0,
+                                                "T": T, "S": S, "R": R})),
+        "u_min": u_min,
+        "u_max": u_max,
+        "u0": u0,
+        "y0": y0,
         "real": c_type,
         "real_bytes": size,
-        "real_max": real_max,
-        "scheduled": bool(scheduled),
-        "tau_every_sample": tau_source == "age",
-        "tau_source": tau_source,
+        "real_max": float(np.finfo(np_type).max),
+        "rows": rows,
+        "table_bytes": size * (4 + len(table.d) * (1 + table.n_y + table.n_du)),
+    })
+    ctx["layout"] = header_layout(ctx)
+    return ctx
+
+
+def _shape_context(v: VariantDesign) -> dict:
+    """The keys of the context that do not depend on the numbers' type: names, sizes, flags, unrolling."""
+    names = generated_names(v.prefix)
+    table = v.table
+    n_rows, n_y, n_du = len(table.d), table.n_y, table.n_du
+    # Short histories are unrolled (the loop overhead would double the step's
+    # cost); long ones stay loops, with the shift fused into the sum.
+    unroll = bool(n_y + n_du <= UNROLL_LIMIT if v.unroll is None else v.unroll)
+    return {
+        "tool": f"codegen {__version__}",
+        "numeric_type": v.numeric_type,
+        "method": v.method,
+        "lam_text": c_real_literal(v.lam, "float64"),
+        "prefix": v.prefix,
+        "names": names,
+        "files": dict(zip(("h", "c", "tables_h", "tables_c"), file_names(v.prefix))),
+        "scheduled": bool(v.scheduled),
+        "tau_every_sample": v.tau_source == "age",
+        "tau_source": v.tau_source,
         "n_delays": n_rows,
         "n_y": n_y,
         "n_du": n_du,
-        "window": int(window),
-        "d_min": int(d_min),
-        "d_max": int(d_max),
-        "clamp_low": d_min > 0,
+        "window": int(v.window),
+        "d_min": int(v.d_min),
+        "d_max": int(v.d_max),
+        "clamp_low": v.d_min > 0,
         "d_row0": int(table.d[0]),
-        "u_min": u_min_r,
-        "u_max": u_max_r,
-        "u0": u0_r,
-        "y0": y0_r,
-        "rows": rows,
         "unroll": unroll,
         "y_shift": [(i, i - 1) for i in range(n_y - 1, 0, -1)] if unroll else [],
         "du_shift": [(i, i - 1) for i in range(n_du - 1, 0, -1)] if unroll else [],
         "y_index": list(range(n_y)) if unroll else [],
         "du_index": list(range(n_du)) if unroll else [],
-        "table_bytes": table_bytes,
-        "buffered": buffer_delay is not None,
-        "buffer_delay": -1 if buffer_delay is None else int(buffer_delay),
+        "buffered": v.buffer_delay is not None,
+        "buffer_delay": -1 if v.buffer_delay is None else int(v.buffer_delay),
         "fixed": False,
     }
+
+
+def header_layout(ctx: dict) -> HeaderLayout:
+    """The macros, status bits and struct members the header of context ``ctx`` declares.
+
+    The templates write the C; this is the same declaration as data, for
+    :mod:`codegen.emit.a2l` (tests/test_render.py checks the two agree for every variant).
+    """
+    names, fixed, buffered = ctx["names"], ctx["fixed"], ctx["buffered"]
+    input_bit = ("STATUS_INPUT_RANGE", STATUS_INPUT_RANGE) if fixed else \
+        ("STATUS_NONFINITE_INPUT", STATUS_NONFINITE_INPUT)
+    bits = [("STATUS_SATURATED", STATUS_SATURATED), ("STATUS_MEASUREMENT_MISSING", STATUS_MEASUREMENT_MISSING),
+            ("STATUS_DELAY_CLAMPED", STATUS_DELAY_CLAMPED), input_bit,
+            *((("STATUS_BUFFER_GAP", STATUS_BUFFER_GAP),) if buffered else ()),
+            ("STATUS_RESET_FALLBACK", STATUS_RESET_FALLBACK)]
+    constants = [("N_DELAYS", ctx["n_delays"]), ("N_Y", ctx["n_y"]), ("N_DU", ctx["n_du"]),
+                 ("WINDOW", ctx["window"]), ("D_MIN", ctx["d_min"]), ("D_MAX", ctx["d_max"]),
+                 ("D_ROW0", ctx["d_row0"]), ("SCHEDULED", int(ctx["scheduled"])),
+                 ("TAU_EVERY_SAMPLE", int(ctx["tau_every_sample"])), *bits]
+    if buffered:
+        constants += [("BUFFER_DELAY", ctx["buffer_delay"]), ("N_BUF", ctx["buffer_delay"] + 1)]
+    if fixed:
+        frac = ctx["fixed_frac"]
+        constants += [("FRAC_Y", frac["y"]), ("FRAC_U", frac["u"]), ("FRAC_S", frac["s"]), ("FRAC_R", frac["r"]),
+                      ("FRAC_ACC", frac["acc"]), ("ACC_SHIFT", ctx["fixed_shift"])]
+    return HeaderLayout(
+        constants=tuple((names[k], int(n)) for k, n in constants),
+        status_bits=tuple(sorted((n, k[len("STATUS_"):]) for k, n in bits)),
+        instance=_instance_fields(ctx),
+        outputs=_output_fields(fixed),
+    )
+
+
+def _instance_fields(ctx: dict) -> tuple[CField, ...]:
+    """The members of <prefix>_instance_t, with the header's comments (templates/gpc.h.j2)."""
+    fields = [CField("yh", "real", ctx["n_y"], "y(k), y(k-1), ... (after the step)"),
+              CField("duh", "real", ctx["n_du"], "applied du(k), du(k-1), ... (after the step)"),
+              CField("u_prev", "real", None, "last applied voltage"),
+              CField("r_prev", "real", None, "last accepted setpoint")]
+    if ctx["buffered"]:
+        n_buf = ctx["buffer_delay"] + 1
+        fields += [CField("yb", "real", n_buf, "receive ring: age a is slot (yb_pos + a) mod N_BUF"),
+                   CField("yb_have", "bool", n_buf, "that slot's sample was received"),
+                   CField("yb_pos", "uint16_t", None, "ring slot of age 0 (the current sample)")]
+    else:
+        fields += [CField("tau_ring", "uint16_t", ctx["window"], "the last N values of tau (ring buffer)"),
+                   CField("tau_sum", "uint32_t", None, "running sum of tau_ring"),
+                   CField("tau_pos", "uint16_t", None, "next ring slot to overwrite"),
+                   CField("tau_count", "uint16_t", None, "values in the ring, up to N")]
+    fields += [CField("seen", "bool", None, "a frame has arrived since the reset"),
+               CField("row", "uint32_t", None, "active table row"),
+               CField("status", "uint32_t", None, "status of the last step; after a reset, RESET_FALLBACK or 0")]
+    return tuple(fields)
+
+
+def _output_fields(fixed: bool) -> tuple[CField, ...]:
+    """The members of <prefix>_out_t, with the header's comments (templates/gpc.h.j2)."""
+    counts = ", counts of 2^-FRAC_U" if fixed else ""
+    return (CField("u", "real", None, f"voltage to apply, within [u_min, u_max] of the design{counts}"),
+            CField("delay", "uint32_t", None, "delay [samples] of the table row used (D_ROW0 + row)"),
+            CField("row", "uint32_t", None, "index of the table row used"),
+            CField("status", "uint32_t", None, "OR of the STATUS_* bits of this sample (the first after a reset: "
+                                               "and its RESET_FALLBACK)"))
 
 
 def _canonical(obj):
@@ -312,7 +449,7 @@ def _canonical(obj):
     return obj
 
 
-def _design_digest(design: dict) -> str:
+def design_digest(design: dict) -> str:
     """SHA-256 of the normalised design.
 
     The canonical JSON of the scalar fields (sorted keys, no spaces, floats

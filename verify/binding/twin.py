@@ -147,7 +147,7 @@ def expected_macros(cfg: Config, method: str, numeric_type: str = "float32") -> 
     if numeric_type == "fixed":
         from codegen.design.fixed_formats import fixed_design
 
-        fmt = fixed_design(cfg, t)[0]
+        fmt = fixed_design(cfg, t).formats
         out["STATUS_INPUT_RANGE"] = out.pop("STATUS_NONFINITE_INPUT")
         out.update({"FRAC_Y": fmt.y.frac, "FRAC_U": fmt.u.frac, "FRAC_S": fmt.s.frac, "FRAC_R": fmt.r.frac,
                     "FRAC_ACC": fmt.acc_frac, "ACC_SHIFT": fmt.shift})
@@ -287,9 +287,9 @@ def make_twin(cfg: Config, method: str, numeric_type: str) -> GpcController:
         from codegen.law.gpc_fixed import FixedGpcController
         from codegen.design.fixed_formats import fixed_design
 
-        fmt, qt, _ = fixed_design(cfg, md.table)
+        fd = fixed_design(cfg, md.table)
         g = cfg.gpc
-        return FixedGpcController(qt, fmt, scheduled=md.scheduled, window=g.schedule_window,
+        return FixedGpcController(fd.table, fd.formats, scheduled=md.scheduled, window=g.schedule_window,
                                   tau_source=g.schedule_tau, d_min=g.d_min, d_max=g.d_max,
                                   buffer_delay=md.buffer_delay, name=f"twin_{method}_fixed")
     twin = gpc_controller(cfg, md, dtype=REAL[numeric_type], name=f"twin_{method}_{numeric_type}")

@@ -60,8 +60,8 @@ from pathlib import Path
 
 import numpy as np
 
-from verify.targets.arm import (RUNNER_SOURCE, _value_size, RunnerError, RunnerOutputs, ToolNotFoundError, _check_args, _is_buffered,
-                  _run_runner, encode_stimulus, first_mismatch)
+from verify.targets.arm import (RUNNER_SOURCE, RunnerError, RunnerOutputs, ToolNotFoundError, check_generated_c,
+                                 encode_stimulus, first_mismatch, header_is_buffered, header_value_size, run_runner)
 from verify.binding.cbuild import STRICT_FLAGS, CBuildError, run_tool
 
 __all__ = [
@@ -408,9 +408,9 @@ def _build(cc_path: str, cc_id: str, flags: tuple[str, ...], instrumented_link: 
            prefix: str, real: str, work_dir: Path, tag: str) -> Path:
     """Compile runner + generated C, one object per source, in a content-addressed folder; the folder."""
     files = [c_dir / f"{prefix}{s}" for s in (".h", ".c", "_tables.h", "_tables.c")]
-    real_size = _value_size(c_dir, prefix) if real == "fixed" else 4 if real == "float32" else 8
+    real_size = header_value_size(c_dir, prefix) if real == "fixed" else 4 if real == "float32" else 8
     defines = (f"-DGPC_PREFIX={prefix}", f'-DGPC_HEADER="{prefix}.h"', f"-DGPC_REAL_SIZE={real_size}",
-               f"-DGPC_BUFFERED={int(_is_buffered(c_dir, prefix))}")
+               f"-DGPC_BUFFERED={int(header_is_buffered(c_dir, prefix))}")
     # The objects record the sources' absolute paths (gcov notes, LLVM coverage mapping): part of the key.
     key = {"builder": BUILDER_VERSION, "tag": tag, "flags": [*flags, *STRICT_FLAGS, *defines], "cc": cc_id,
            "c_dir": str(c_dir),
@@ -450,7 +450,7 @@ def _build(cc_path: str, cc_id: str, flags: tuple[str, ...], instrumented_link: 
 
 
 def _run(binary: Path, stim: bytes, env: dict[str, str], timeout: float) -> RunnerOutputs:
-    return _run_runner([str(binary)], stim, timeout, env)
+    return run_runner([str(binary)], stim, timeout, env)
 
 
 def _clean_env() -> dict[str, str]:
@@ -695,9 +695,9 @@ def structural_coverage(c_dir: Path | str, prefix: str, numeric_type: str | None
     >>> rep.line_pct, rep.branch_pct, rep.mcdc_pct  # doctest: +SKIP
     """
     t0 = time.perf_counter()
-    c_dir, real, _ = _check_args(c_dir, prefix, numeric_type)
+    c_dir, real, _ = check_generated_c(c_dir, prefix, numeric_type)
     names = [f"{prefix}.c", f"{prefix}_tables.c"]
-    word = 8 * _value_size(c_dir, prefix) if real == "fixed" else None
+    word = 8 * header_value_size(c_dir, prefix) if real == "fixed" else None
     stimuli = _stimuli(vectors, real, u0, y0, word)
     if not stimuli:
         raise ValueError("no vectors to measure coverage on")

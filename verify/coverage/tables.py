@@ -166,12 +166,12 @@ def table_coverage(table: RstTable, numeric_type: str, u_min: float, u_max: floa
                    runs: list[Recorded], fixed=None) -> TableCoverage:
     """Rows selected and coefficients observable (module docstring) over ``runs``.
 
-    ``fixed`` = (formats, quantised table) for a fixed-point variant: the
+    ``fixed``, the :class:`codegen.design.fixed_formats.FixedDesign` of a fixed-point variant: the
     coefficients are nudged by one count and the law recomputed in exact
     integers (``u_min``, ``u_max`` are then ignored: the table's counts).
     """
     if fixed is not None:
-        fmt, qt = fixed
+        fmt, qt = fixed.formats, fixed.table
         real = object
         lo, hi = qt.u_min, qt.u_max
     else:
@@ -192,7 +192,7 @@ def table_coverage(table: RstTable, numeric_type: str, u_min: float, u_max: floa
                 before["duh"][m].astype(real).reshape(-1, n_du), before["u_prev"][m].astype(real),
                 run.outputs["u"][m].astype(real)))
     merged = {r: tuple(np.concatenate(parts) for parts in zip(*chunks)) for r, chunks in per_row.items()}
-    coeffs = _coefficients(table, real) if fixed is None else _fixed_coefficients(fixed[1])
+    coeffs = _coefficients(table, real) if fixed is None else _fixed_coefficients(fixed.table)
     unobserved = []
     with np.errstate(over="ignore", invalid="ignore"):
         for r, fam, idx, nudged in coeffs:
@@ -201,7 +201,7 @@ def table_coverage(table: RstTable, numeric_type: str, u_min: float, u_max: floa
             if data is not None:
                 rr, yh, duh, up, u = data
                 if fixed is not None:
-                    got = _u_of_fixed(nudged, rr, yh, duh, up, lo, hi, n_y, n_du, fixed[0])
+                    got = _u_of_fixed(nudged, rr, yh, duh, up, lo, hi, n_y, n_du, fixed.formats)
                     seen = bool(np.any(got != u))
                 else:
                     got = _u_of(nudged, rr, yh, duh, up, lo, hi, n_y, n_du)
@@ -404,7 +404,7 @@ def status_coverage(runs: list[Recorded], *, scheduled: bool, buffered: bool, u_
     want += ["u clamped at u_max", "u clamped at u_min", "first frame after reset"]
     want += ["buffer ring wraps"] if buffered else ["window full", "window ring wraps"]
     seen = set()
-    hi, lo = (real(u_max), real(u_min)) if fixed is None else (fixed[1].u_max, fixed[1].u_min)
+    hi, lo = (real(u_max), real(u_min)) if fixed is None else (fixed.table.u_max, fixed.table.u_min)
     for run in runs:
         if run.outputs.size == 0:
             continue

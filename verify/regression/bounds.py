@@ -118,7 +118,8 @@ from codegen.network.receiver import MeasurementBuffer
 from verify.sil.scenarios import Scenario
 
 __all__ = ["UNIT_ROUNDOFF", "gamma_n", "DesignGpc", "RowTables", "PerStep", "per_step", "ClosedLoop",
-           "closed_loop", "design_controller", "eps_of_c_run", "eps_of_design_run"]
+           "closed_loop", "design_controller", "eps_of_c_run", "eps_of_design_run", "rst_form", "matrix_form",
+           "clamp_voltage"]
 
 UNIT_ROUNDOFF = {"float32": 2.0 ** -24, "float64": 2.0 ** -53}
 _U64 = UNIT_ROUNDOFF["float64"]
@@ -465,11 +466,27 @@ class RowTables:
         return tuple(a.astype(t).astype(np.float64) for a in (self.T64, self.S64, self.R64))
 
 
-def _rst_form(tab: RowTables, row: np.ndarray, yh: np.ndarray, du: np.ndarray, r: np.ndarray):
+def rst_form(tab: RowTables, row: np.ndarray, yh: np.ndarray, du: np.ndarray, r: np.ndarray):
     """Δu of the design's float64 RST law per sample, and Σ|c^64 x|.
 
     Its own fixed order, not the C's: T·r − (Σ S_i y_i) − (Σ R_i Δu_i), so
     that a float64 C is not compared with the same arithmetic twice.
+
+    Parameters
+    ----------
+    tab : RowTables
+        The design's rows.
+    row : ndarray of int
+        The table row of each sample.
+    yh, du : ndarray
+        Per sample, the output history and the Δu history before the step.
+    r : ndarray
+        The setpoint of each sample.
+
+    Returns
+    -------
+    tuple of ndarray
+        (Δu, Σ|c^64 x|), one value per sample each.
     """
     T, S, R = tab.T64[row], tab.S64[row], tab.R64[row]
     s_y = S[:, 0] * yh[:, 0]
@@ -488,8 +505,16 @@ def _rst_form(tab: RowTables, row: np.ndarray, yh: np.ndarray, du: np.ndarray, r
     return (t_r - s_y) - s_d, np.abs(t_r) + m_y + m_d
 
 
-def _matrix_form(tab: RowTables, row: np.ndarray, yh: np.ndarray, du: np.ndarray, r: np.ndarray):
-    """Δu of the matrix form per sample (fixed elementwise order), and D̄ (the sum of the term magnitudes)."""
+def matrix_form(tab: RowTables, row: np.ndarray, yh: np.ndarray, du: np.ndarray, r: np.ndarray):
+    """Δu of the matrix form per sample (fixed elementwise order), and D̄ (the sum of the term magnitudes).
+
+    Arguments as :func:`rst_form`.
+
+    Raises
+    ------
+    ValueError
+        For a design with a T-filter (its matrix form needs the filtered history).
+    """
     if tab.filtered:
         raise ValueError("the matrix form on the raw history is not the law of a design with a T-filter")
     out = np.zeros(row.size)
@@ -512,7 +537,8 @@ def _matrix_form(tab: RowTables, row: np.ndarray, yh: np.ndarray, du: np.ndarray
     return out, mag
 
 
-def _clamp(u: np.ndarray, lo: float, hi: float) -> np.ndarray:
+def clamp_voltage(u: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """``u`` clamped to [lo, hi] with the C's comparisons, so that a NaN becomes ``lo`` as it does there."""
     out = np.where(u > hi, hi, u)
     return np.where(out >= lo, out, lo)  # a NaN goes to u_min, as in the C
 
@@ -586,8 +612,8 @@ def per_step(tab: RowTables, numeric_type: str, states: np.ndarray, init_state: 
         if tab.filtered:
             bound, u_d = _per_step_rst(tab, numeric_type, row, yh, duh_before, u_before, r, u_min, u_max)
         else:
-            du_d, mag_d = _matrix_form(tab, row, yh, duh_before, r)
-            u_d = _clamp(u_before + du_d, u_min, u_max)
+            du_d, mag_d = matrix_form(tab, row, yh, duh_before, r)
+            u_d = clamp_voltage(u_before + du_d, u_min, u_max)
             A, coef, e_eval, e_add, ur, *_ = _c_side_terms(tab, numeric_type, row, yh, duh_before, u_before, r)
             m_d = 4 + tab.n_y + tab.n_du + tab.nj
             g_d = gamma_n(m_d, _U64)
@@ -615,8 +641,8 @@ def _per_step_rst(tab: RowTables, numeric_type: str, row, yh, duh_before, u_befo
     uc = UNIT_ROUNDOFF[numeric_type]
     ur = uc if numeric_type == "float32" else 0.0
     Tc, Sc, Rc = tab.rounded(numeric_type)
-    du_d, mag_d = _rst_form(tab, row, yh, duh_before, r)
-    u_d = _clamp(u_before + du_d, u_min, u_max)
+    du_d, mag_d = rst_form(tab, row, yh, duh_before, r)
+    u_d = clamp_voltage(u_before + du_d, u_min, u_max)
     n_c = 1 + tab.n_y + tab.n_du
     A = np.abs(Tc[row] * r) + np.sum(np.abs(Sc[row] * yh), axis=1) + np.sum(np.abs(Rc[row] * duh_before), axis=1)
     g_c, g_d = gamma_n(n_c, uc), gamma_n(n_c, _U64)
@@ -648,7 +674,7 @@ def _loop_eps_design(tab: RowTables, rec: dict, row: np.ndarray):
         return np.asarray(rec["eps"], dtype=np.float64)
     yh, duh, ub, r = rec["yh"], rec["duh_before"], rec["u_before"], rec["r"]
     with np.errstate(over="ignore", invalid="ignore"):
-        du_d, mag = _matrix_form(tab, row, yh, duh, r)
+        du_d, mag = matrix_form(tab, row, yh, duh, r)
         m_d = 4 + tab.n_y + tab.n_du + tab.nj
         g = gamma_n(m_d, _U64)
         e = g * mag + _U64 * (np.abs(ub) + mag * (1.0 + g))

@@ -29,6 +29,8 @@ from verify.regression import bounds as rg
 
 __all__ = ["real_states", "per_step_fixed", "eps_of_fixed_run", "coefficient_errors"]
 
+_U64 = rg.UNIT_ROUNDOFF["float64"]
+
 
 def real_states(states: np.ndarray, fmt: FixedFormats) -> dict:
     """The fields the regression reads, decoded from counts to float64 (exact)."""
@@ -63,7 +65,7 @@ def _history(states, init_state, fmt):
 def _c_error(tab, fmt, qt, row, yh, duh_before, r):
     """The fixed-point C's error against the design's float64 RST coefficients, per sample."""
     eT, eS, eR = coefficient_errors(tab, fmt, qt)
-    gc = rg.gamma_n(tab.nj + 2, rg._U64)
+    gc = rg.gamma_n(tab.nj + 2, _U64)
     coef = ((eT[row] + gc * tab.cT[row]) * np.abs(r)
             + np.sum((eS[row] + gc * tab.cS[row]) * np.abs(yh), axis=1)
             + np.sum((eR[row] + gc * tab.cR[row]) * np.abs(duh_before), axis=1))
@@ -80,14 +82,14 @@ def per_step_fixed(tab: rg.RowTables, fmt: FixedFormats, qt: FixedTable, states:
     yh, duh_before, u_before, r, row, u_c = _history(states, init_state, fmt)
     with np.errstate(over="ignore", invalid="ignore"):
         if tab.filtered:
-            du_d, mag_d = rg._rst_form(tab, row, yh, duh_before, r)
-            g_d = rg.gamma_n(1 + tab.n_y + tab.n_du, rg._U64)
+            du_d, mag_d = rg.rst_form(tab, row, yh, duh_before, r)
+            g_d = rg.gamma_n(1 + tab.n_y + tab.n_du, _U64)
         else:
-            du_d, mag_d = rg._matrix_form(tab, row, yh, duh_before, r)
-            g_d = rg.gamma_n(4 + tab.n_y + tab.n_du + tab.nj, rg._U64)
-        u_d = rg._clamp(u_before + du_d, u_min, u_max)
+            du_d, mag_d = rg.matrix_form(tab, row, yh, duh_before, r)
+            g_d = rg.gamma_n(4 + tab.n_y + tab.n_du + tab.nj, _U64)
+        u_d = rg.clamp_voltage(u_before + du_d, u_min, u_max)
         bound = (_c_error(tab, fmt, qt, row, yh, duh_before, r) + g_d * mag_d
-                 + rg._U64 * (np.abs(u_before) + mag_d * (1.0 + g_d)))
+                 + _U64 * (np.abs(u_before) + mag_d * (1.0 + g_d)))
         dev = np.abs(u_c - u_d)
     viol = ~(dev <= bound)
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -55,6 +55,7 @@ from codegen.base.resources import package_path
 
 __all__ = [
     "ARM_LINUX_CC",
+    "CALLGRAPH_EDGE",
     "ARM_LINUX_FLAGS",
     "ARM_FPU_FLAGS",
     "CORTEX_M4_CC",
@@ -63,24 +64,31 @@ __all__ = [
     "NUMERIC_TYPES",
     "QEMU_ARM",
     "RUNNER_SOURCE",
+    "STACK_USAGE_LINE",
     "TOOL_PACKAGES",
     "CortexM4Report",
     "RunnerError",
     "RunnerOutputs",
     "SectionSizes",
     "ToolNotFoundError",
+    "check_generated_c",
     "cortex_m4_report",
     "cross_build",
     "decode_outputs",
     "encode_stimulus",
     "find_tool",
     "first_mismatch",
+    "header_is_buffered",
     "header_real_type",
+    "header_value_size",
     "header_value_type",
     "host_build",
+    "parse_size_sections",
     "run_on_host",
     "run_on_qemu",
+    "run_runner",
     "run_vectors",
+    "tool_id",
     "twin_outputs",
 ]
 
@@ -166,7 +174,14 @@ def find_tool(name: str, packages: dict[str, str] | None = None) -> str:
 
 
 
-def _tool_id(tool: str) -> str:
+def tool_id(tool: str) -> str:
+    """The ``--version`` text of ``tool`` (a path or a name on PATH): part of a build's cache key and report.
+
+    Raises
+    ------
+    verify.binding.cbuild.CBuildError
+        When the tool cannot be run or fails.
+    """
     return run_tool([tool, "--version"], "asking its version").stdout.strip()
 
 
@@ -207,7 +222,31 @@ def header_real_type(c_dir: Path | str, prefix: str) -> str:
     return header_value_type(c_dir, prefix)[0]
 
 
-def _check_args(c_dir: Path | str, prefix: str, real: str | None) -> tuple[Path, str, list[Path]]:
+def check_generated_c(c_dir: Path | str, prefix: str, real: str | None) -> tuple[Path, str, list[Path]]:
+    """Check the generated C of ``prefix`` in ``c_dir`` before a build of the runner.
+
+    Parameters
+    ----------
+    c_dir : path
+        Folder of the generated C.
+    prefix : str
+        The variant's C prefix (a C identifier).
+    real : str or None
+        The numeric type asked for (``float32``, ``float64``, ``fixed``); None: the header's.
+
+    Returns
+    -------
+    tuple
+        (absolute ``c_dir``, the numeric type, the four generated files: ``.h``, ``.c``,
+        ``_tables.h``, ``_tables.c``).
+
+    Raises
+    ------
+    ValueError
+        On a prefix that is not an identifier, an unknown type, or a header of another type.
+    FileNotFoundError
+        When one of the four files is missing.
+    """
     if not _IDENT.match(prefix):
         raise ValueError(f"prefix {prefix!r} is not a C identifier")
     c_dir = Path(c_dir).resolve()
@@ -225,8 +264,14 @@ def _check_args(c_dir: Path | str, prefix: str, real: str | None) -> tuple[Path,
     return c_dir, real, files
 
 
-def _value_size(c_dir: Path, prefix: str) -> int:
-    """Bytes per value of the header's ``<prefix>_real_t`` (the runner's ``-DGPC_REAL_SIZE``)."""
+def header_value_size(c_dir: Path | str, prefix: str) -> int:
+    """Bytes per value of the header's ``<prefix>_real_t`` (the runner's ``-DGPC_REAL_SIZE``).
+
+    Raises
+    ------
+    FileNotFoundError, ValueError
+        As :func:`header_value_type`.
+    """
     return header_value_type(c_dir, prefix)[1]
 
 
@@ -242,25 +287,29 @@ def _value_dtype(real: str, size: int | None = None) -> np.dtype:
     return np.dtype(_REALS[real][0]).newbyteorder("<")
 
 
-def _is_buffered(c_dir: Path, prefix: str) -> bool:
-    """Whether the header is a buffered-method variant (its instance keeps the receive buffer)."""
+def header_is_buffered(c_dir: Path | str, prefix: str) -> bool:
+    """Whether ``<prefix>.h`` in ``c_dir`` is a buffered-method variant (the runner's ``-DGPC_BUFFERED``).
+
+    Its instance keeps the receive buffer instead of the delay window, so the
+    runner's state record has the other layout.
+    """
     text = (Path(c_dir) / f"{prefix}.h").read_text(encoding="utf-8")
     return re.search(rf"^\s*#\s*define\s+{re.escape(prefix.upper())}_BUFFER_DELAY\b", text, re.M) is not None
 
 
 def _build_runner(cc: str, flags: Sequence[str], c_dir: Path | str, prefix: str, real: str | None,
                   work_dir: Path | str, tag: str) -> Path:
-    c_dir, real, files = _check_args(c_dir, prefix, real)
+    c_dir, real, files = check_generated_c(c_dir, prefix, real)
     cc_path = find_tool(cc)
-    real_size = _value_size(c_dir, prefix)
+    real_size = header_value_size(c_dir, prefix)
     defines = (f"-DGPC_PREFIX={prefix}", f'-DGPC_HEADER="{prefix}.h"', f"-DGPC_REAL_SIZE={real_size}",
-               f"-DGPC_BUFFERED={int(_is_buffered(c_dir, prefix))}")
+               f"-DGPC_BUFFERED={int(header_is_buffered(c_dir, prefix))}")
     all_flags = (*flags, *STRICT_FLAGS, *defines)
     key = {
         "builder": BUILDER_VERSION,
         "files": {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in [*files, RUNNER_SOURCE]},
         "flags": all_flags,
-        "cc": [cc, _tool_id(cc_path)],
+        "cc": [cc, tool_id(cc_path)],
     }
     digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
     out = Path(work_dir).resolve() / f"{prefix}-{real}-{tag}-{digest[:16]}"
@@ -533,7 +582,25 @@ def _elf_machine(path: Path) -> int | None:
     return int.from_bytes(head[18:20], "little" if head[5] == 1 else "big")
 
 
-def _run_runner(cmd: list[str], stimulus: bytes, timeout: float, env: dict[str, str] | None = None) -> RunnerOutputs:
+def run_runner(cmd: list[str], stimulus: bytes, timeout: float, env: dict[str, str] | None = None) -> RunnerOutputs:
+    """Run a runner command line on a stimulus (:func:`encode_stimulus`) and decode its response.
+
+    Parameters
+    ----------
+    cmd : list of str
+        The command: the runner, or an emulator and the runner.
+    stimulus : bytes
+        Fed to its standard input.
+    timeout : float
+        Seconds before it is given up.
+    env : dict, optional
+        Its environment (default: this process's).
+
+    Raises
+    ------
+    RunnerError
+        When it cannot be started, times out, exits non-zero, or writes no valid response.
+    """
     try:
         proc = subprocess.run(cmd, input=stimulus, capture_output=True, timeout=timeout, env=env)
     except OSError as exc:
@@ -562,13 +629,13 @@ def run_on_qemu(binary: Path | str, stimulus: bytes, *, qemu: str = QEMU_ARM,
     binary = Path(binary).resolve()
     if _elf_machine(binary) != _EM_ARM:
         raise RunnerError(f"{binary} is not an ARM ELF executable")
-    return _run_runner([find_tool(qemu), str(binary)], stimulus, timeout)
+    return run_runner([find_tool(qemu), str(binary)], stimulus, timeout)
 
 
 def run_on_host(binary: Path | str, stimulus: bytes, *, timeout: float = 120.0) -> RunnerOutputs:
     """Run a host runner (from :func:`host_build`) on a stimulus; errors as :func:`run_on_qemu`."""
     binary = Path(binary).resolve()
-    return _run_runner([str(binary)], stimulus, timeout)
+    return run_runner([str(binary)], stimulus, timeout)
 
 
 def run_vectors(binary: Path | str, y, tau, new, r, *, u0: float = 0, y0: float = 0,
@@ -835,11 +902,13 @@ class CortexM4Report(StepFigures):
         return "\n".join(lines) + "\n"
 
 
-_SU_LINE = re.compile(r"^(?P<loc>.*):(?P<fn>[A-Za-z_][A-Za-z0-9_]*)\t(?P<n>\d+)\t(?P<kind>[a-z,]+)\s*$")
-_CI_EDGE = re.compile(r'edge:\s*\{\s*sourcename:\s*"([^"]+)"\s*targetname:\s*"([^"]+)"')
+# A line of gcc's -fstack-usage file (.su), and an edge of its -fcallgraph-info file (.ci).
+STACK_USAGE_LINE = re.compile(r"^(?P<loc>.*):(?P<fn>[A-Za-z_][A-Za-z0-9_]*)\t(?P<n>\d+)\t(?P<kind>[a-z,]+)\s*$")
+CALLGRAPH_EDGE = re.compile(r'edge:\s*\{\s*sourcename:\s*"([^"]+)"\s*targetname:\s*"([^"]+)"')
 
 
-def _parse_size_a(text: str) -> SectionSizes:
+def parse_size_sections(text: str) -> SectionSizes:
+    """The section sizes of one object from the output of ``size -A``: every .text*, .rodata*, .data*, .bss* summed."""
     text_n = rodata = data = bss = 0
     for line in text.splitlines():
         parts = line.split()
@@ -884,7 +953,7 @@ def cortex_m4_report(c_dir: Path | str, prefix: str, work_dir: Path | str | None
     RunnerError
         When the step function has no stack-usage line.
     """
-    c_dir, _, _ = _check_args(c_dir, prefix, None)
+    c_dir, _, _ = check_generated_c(c_dir, prefix, None)
     cc_path, size_path = find_tool(cc), find_tool(size)
     flags = (*CORTEX_M4_FLAGS, *STRICT_FLAGS)
     tmp = None
@@ -903,22 +972,22 @@ def cortex_m4_report(c_dir: Path | str, prefix: str, work_dir: Path | str | None
             run_tool([cc_path, *flags, "-I", str(c_dir), "-c", str(c_dir / name), "-o", str(obj)],
                  f"compiling {c_dir / name} for Cortex-M4F")
             proc = run_tool([size_path, "-A", str(obj)], f"measuring {obj.name}")
-            objects[obj.name] = _parse_size_a(proc.stdout)
+            objects[obj.name] = parse_size_sections(proc.stdout)
             su = obj.with_suffix(".su")
             if su.is_file():
                 for line in su.read_text().splitlines():
-                    m = _SU_LINE.match(line)
+                    m = STACK_USAGE_LINE.match(line)
                     if m:
                         stack[m["fn"]] = (int(m["n"]), m["kind"])
             ci = obj.with_suffix(".ci")
             if ci.is_file():
-                for src, dst in _CI_EDGE.findall(ci.read_text()):
+                for src, dst in CALLGRAPH_EDGE.findall(ci.read_text()):
                     if dst not in callees.setdefault(src, []):
                         callees[src].append(dst)
         if f"{prefix}_step" not in stack:
             raise RunnerError(f"no stack-usage figure for {prefix}_step in the .su files")
         instance = _instance_size(cc_path, c_dir, prefix, work)
-        return CortexM4Report(prefix, _tool_id(cc_path).splitlines()[0], CORTEX_M4_FLAGS, objects, stack,
+        return CortexM4Report(prefix, tool_id(cc_path).splitlines()[0], CORTEX_M4_FLAGS, objects, stack,
                               {k: tuple(v) for k, v in callees.items()}, instance)
     finally:
         if tmp is not None:

@@ -38,8 +38,9 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from verify.targets.arm import find_tool as _find_tool
-from verify.targets.arm import (RUNNER_SOURCE, _CI_EDGE, _SU_LINE, RunnerError, SectionSizes, StepFigures, ToolNotFoundError, _check_args,
-                   _is_buffered, _parse_size_a, _tool_id, _value_size)
+from verify.targets.arm import (CALLGRAPH_EDGE, RUNNER_SOURCE, STACK_USAGE_LINE, RunnerError, SectionSizes,
+                                 StepFigures, ToolNotFoundError, check_generated_c, header_is_buffered,
+                                 header_value_size, parse_size_sections, tool_id)
 from verify.binding.cbuild import OPT_FLAGS, STRICT_FLAGS, build_output, run_tool
 from verify.targets.pil.targets import Target, get_target
 
@@ -223,13 +224,13 @@ def build_pil(c_dir: Path | str, prefix: str, target: Target | str, real: str | 
         On missing generated files, a bad prefix or a real type mismatch.
     """
     target = get_target(target)
-    c_dir, real, files = _check_args(c_dir, prefix, real)
+    c_dir, real, files = check_generated_c(c_dir, prefix, real)
     cc = find_tool(BARE_CC)
     nm, objdump, size = find_tool(BARE_NM), find_tool(BARE_OBJDUMP), find_tool(BARE_SIZE)
     flags = (*target.cpu_flags, *PIL_OPT_FLAGS, *SPECS, *STRICT_FLAGS, *extra_flags)
-    defines = (f"-DGPC_PREFIX={prefix}", f'-DGPC_HEADER="{prefix}.h"', f"-DGPC_REAL_SIZE={_value_size(c_dir, prefix)}",
-               f"-DGPC_BUFFERED={int(_is_buffered(c_dir, prefix))}")
-    compiler = _tool_id(cc)
+    defines = (f"-DGPC_PREFIX={prefix}", f'-DGPC_HEADER="{prefix}.h"', f"-DGPC_REAL_SIZE={header_value_size(c_dir, prefix)}",
+               f"-DGPC_BUFFERED={int(header_is_buffered(c_dir, prefix))}")
+    compiler = tool_id(cc)
     key = {
         "builder": BUILDER_VERSION,
         "files": _file_hashes([*files, RUNNER_SOURCE, STARTUP_SOURCE, PROBE_SOURCE, LINKER_TEMPLATE]),
@@ -251,13 +252,13 @@ def build_pil(c_dir: Path | str, prefix: str, target: Target | str, real: str | 
             obj = tmp / (src.stem + ".o")
             run_tool([cc, *flags, *REPORT_FLAGS, "-I", str(c_dir), "-c", str(src), "-o", str(obj)],
                      f"compiling {src} for {target.name}")
-            objects[obj.name] = _parse_size_a(run_tool([size, "-A", str(obj)], f"measuring {obj.name}").stdout)
+            objects[obj.name] = parse_size_sections(run_tool([size, "-A", str(obj)], f"measuring {obj.name}").stdout)
             su, ci = obj.with_suffix(".su"), obj.with_suffix(".ci")
             for line in (su.read_text().splitlines() if su.is_file() else ()):
-                m = _SU_LINE.match(line)
+                m = STACK_USAGE_LINE.match(line)
                 if m:
                     stack[m["fn"]] = (int(m["n"]), m["kind"])
-            for src_fn, dst in (_CI_EDGE.findall(ci.read_text()) if ci.is_file() else ()):
+            for src_fn, dst in (CALLGRAPH_EDGE.findall(ci.read_text()) if ci.is_file() else ()):
                 if dst not in callees.setdefault(src_fn, []):
                     callees[src_fn].append(dst)
         if f"{prefix}_step" not in stack:
@@ -311,7 +312,7 @@ def build_plugin(work_dir: Path | str = DEFAULT_WORK_DIR, *, cc: str = HOST_CC) 
     """
     cc_path = find_tool(cc)
     key = {"builder": BUILDER_VERSION, "files": _file_hashes([PLUGIN_SOURCE, PLUGIN_HEADER]),
-           "flags": PLUGIN_FLAGS, "cc": _tool_id(cc_path)}
+           "flags": PLUGIN_FLAGS, "cc": tool_id(cc_path)}
     out = Path(work_dir).resolve() / f"insn_count-{_digest(key)[:16]}.so"
     return build_output(out, [cc_path, *PLUGIN_FLAGS, "-I", str(HERE), str(PLUGIN_SOURCE)],
                         "building the QEMU instruction-counting plugin")

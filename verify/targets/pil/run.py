@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from verify.targets.arm import RunnerError, RunnerOutputs, _value_size, decode_outputs, encode_stimulus
+from verify.targets.arm import RunnerError, RunnerOutputs, decode_outputs, encode_stimulus, header_value_size
 from verify.targets.pil.build import DEFAULT_WORK_DIR, QEMU_SYSTEM_ARM, PilBuild, build_pil, build_plugin, find_tool
 from verify.targets.pil.targets import Target
 
@@ -186,7 +186,7 @@ def run_pil_measured(c_dir: Path | str, prefix: str, target: Target | str, y, ta
     PilRun
     """
     b = build_pil(c_dir, prefix, target, real, work_dir, extra_flags=extra_flags)
-    word = 8 * _value_size(c_dir, prefix) if b.real == "fixed" else None
+    word = 8 * header_value_size(c_dir, prefix) if b.real == "fixed" else None
     stim = encode_stimulus(y, tau, new, r, u0=u0, y0=y0, real=b.real, state=state, word=word)
     run = run_image(b, stim, count=count, timeout=timeout, work_dir=work_dir)
     n = len(np.asarray(y))
