@@ -215,72 +215,42 @@ def cmd_tune(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    # The [requirements], [compare] and [compare.spread] of --config apply
-    # (see codegen.study.campaign.requirements); the identified config brings the controllers.
+    # The [requirements], [compare] and [compare.spread] of --config apply; the identified config
+    # brings the controllers (codegen.study.compare_run decides what runs).
     cfg = load(args)
-    import dataclasses
-
-    from codegen.study.compare import check_options, compare, comparison_files, summary_text
-    from codegen.base.files import write_files_atomic
-    from codegen.study.campaign.requirements import (evaluate, failure_message, requirements_files, summary_line,
-                                        verdict_markdown)
-    from codegen.study.campaign.validation import check_validation
-
-    from codegen.base.files import check_output
+    from codegen.base.files import check_output, write_files_atomic
+    from codegen.study.compare import check_options
+    from codegen.study.compare_run import find_identified, run_compare
 
     runs, scenario = check_options(cfg, args.runs, args.scenario)
     check_output(args.out, folder=True)
-    ident = args.identified or identified_path(args.config, cfg)
-    identified, skipped = None, None
-    if args.identified is not None or ident.exists():
-        identified = load(args, ident)
-    else:
-        skipped = f"{ident} not found; run codegen identify"
-        warn(f"physical simulator skipped: {skipped}")
-    # The validation runs on the physical plant when there is one; without
-    # it only for --require, on the ARX model (its files are written then).
-    validating = identified is not None or args.require
-    if validating:
-        check_validation(cfg, identified)
-    judged = identified if identified is not None else cfg
+    ident, identified = find_identified(cfg, args.config, args.identified)
+    for msg in identified.notes if identified is not None else ():
+        warn(msg)
+    bars: dict[str, _Progress] = {}
 
-    bar = _Progress("compare")
+    def progress(stage: str, done: int, total: int) -> None:
+        bars.setdefault(stage, _Progress(stage))(done, total)
+
     try:
-        comp = compare(cfg, identified, runs=runs, scenario=scenario, progress=bar,
-                       identified_name=ident.name if identified is not None else None, skipped=skipped)
+        res = run_compare(cfg, identified, ident, args.out, runs=runs, scenario=scenario, require=args.require,
+                          mdf=args.mdf, progress=progress)
     finally:
-        bar.close()
-    # After the designs succeeded: a design error is then the only line.
-    _warn_slow_design(dataclasses.replace(judged, requirements=cfg.requirements), f"{Path(judged.source).name}: ")
-    files = comparison_files(comp, args.out)
-    if args.mdf:
-        from codegen.study.compare_traces import comparison_traces
-        from codegen.base.mdf import mdf_bytes
-
-        files[Path(args.out) / "traces.mf4"] = mdf_bytes(comparison_traces(comp))
-    report = None
-    if validating:
-        bar = _Progress("validate")
-        try:
-            report = evaluate(cfg, identified, runs=runs, progress=bar)
-        finally:
+        for bar in bars.values():
             bar.close()
-        files.update(requirements_files(report, args.out))
-    write_files_atomic(files)
-    print(summary_text(comp))
-    if report is not None:
+    for msg in res.warnings:
+        warn(msg)
+    write_files_atomic(res.files)
+    print(res.summary)
+    if res.verdict is not None:
         print()
-        sys.stdout.write(verdict_markdown(report))
-        print(summary_line(report))
-    print(f"wrote {len(files)} files to {args.out}")
-    if args.require:
-        msg = failure_message(report)
-        if msg:
-            print(f"codegen: requirement not met: {msg}", file=sys.stderr)
-            return EXIT_FAIL
-        for c in report.checks[report.configured]:
-            if c.status in ("not run", "not checked"):
-                warn(f"{c.name} was not checked ({c.status})")
+        sys.stdout.write(res.verdict)
+    print(f"wrote {len(res.files)} files to {args.out}")
+    if res.failure:
+        print(f"codegen: requirement not met: {res.failure}", file=sys.stderr)
+        return EXIT_FAIL
+    for msg in res.unchecked:
+        warn(msg)
     return EXIT_OK
 
 

@@ -15,6 +15,7 @@ from codegen.base.canspec import (
     CanError,
     CanMessage,
     CanSpec,
+    default_can_spec,
     frame_bits,
     load_dbc,
     parse_can_table,
@@ -412,7 +413,7 @@ def test_default_set_reports_both_bounds():
     #   R = 810 + 190 = 1000 us -> ceil(1.000) = 1 sample (exact arithmetic matters here).
     # CLUTCH_VALVE_CMD: w = 270 + 270 + 270 + 2*190 = 1190 (the sensor's second frame
     #   is queued at 1000 us < w + tau), R = 1190 + 190 = 1380 us > D = 1 ms.
-    r = delay_bounds(can.default_can_spec(), 1e-3)
+    r = delay_bounds(default_can_spec(), 1e-3)
     assert len(r.messages) == 10
     assert r.message("CLUTCH_SENSOR").rta_s == us(1000)
     assert r.message("CLUTCH_VALVE_CMD").rta_s == us(1380)

@@ -587,7 +587,25 @@ def parse_can_table(table: dict, where: str, base_dir: str | Path | None = None)
             raise CanError(
                 f"{where}: can.{key}: unknown key (expected one of: {', '.join(_TABLE_KEYS)})"
             )
+    bit_rate, l_bits = _bus_settings(table, where)
+    dbc_path, messages = _dbc_messages(table, where, base_dir)
+    roles = _add_table_messages(table, where, messages)
+    chosen = {role: _role_message(table, where, role, roles[role]) for role in _ROLES}
+    try:
+        return CanSpec(
+            messages=tuple(messages),
+            sensor=chosen["sensor"],
+            actuator=chosen["actuator"],
+            bit_rate=float(bit_rate),
+            frame_bits_paper=l_bits,
+            dbc=dbc_path,
+        )
+    except CanError as exc:
+        raise CanError(f"{where}: {exc}") from None
 
+
+def _bus_settings(table: dict, where: str) -> tuple[Any, int]:
+    """(bit_rate, frame_bits_paper) of the table, checked."""
     bit_rate = table.get("bit_rate", PAPER_BIT_RATE)
     if not is_number(bit_rate) or bit_rate <= 0:
         raise CanError(
@@ -598,22 +616,28 @@ def parse_can_table(table: dict, where: str, base_dir: str | Path | None = None)
         raise CanError(
             f"{where}: can.frame_bits_paper: must be a positive integer (got {l_bits!r})"
         )
+    return bit_rate, l_bits
 
-    messages: list[CanMessage] = []
+
+def _dbc_messages(table: dict, where: str, base_dir: str | Path | None) -> tuple[Path | None, list[CanMessage]]:
+    """(the DBC path or None, its messages) of ``can.dbc``, relative to ``base_dir``."""
+    if "dbc" not in table:
+        return None, []
+    dbc = table["dbc"]
+    if not isinstance(dbc, str) or not dbc:
+        raise CanError(f"{where}: can.dbc: must be a file path string (got {dbc!r})")
+    dbc_path = Path(dbc)
+    if not dbc_path.is_absolute() and base_dir is not None:
+        dbc_path = Path(base_dir) / dbc_path
+    try:
+        return dbc_path, list(load_dbc(dbc_path))
+    except CanError as exc:
+        raise CanError(f"{where}: can.dbc: {exc}") from None
+
+
+def _add_table_messages(table: dict, where: str, messages: list[CanMessage]) -> dict[str, list[str]]:
+    """Append ``can.messages`` to ``messages`` (names and identifiers unique); the names given each role."""
     roles: dict[str, list[str]] = {r: [] for r in _ROLES}
-    dbc_path = None
-    if "dbc" in table:
-        dbc = table["dbc"]
-        if not isinstance(dbc, str) or not dbc:
-            raise CanError(f"{where}: can.dbc: must be a file path string (got {dbc!r})")
-        dbc_path = Path(dbc)
-        if not dbc_path.is_absolute() and base_dir is not None:
-            dbc_path = Path(base_dir) / dbc_path
-        try:
-            messages.extend(load_dbc(dbc_path))
-        except CanError as exc:
-            raise CanError(f"{where}: can.dbc: {exc}") from None
-
     entries = table.get("messages", [])
     if not isinstance(entries, list):
         raise CanError(f"{where}: can.messages: must be a list of tables (got {entries!r})")
@@ -636,38 +660,30 @@ def parse_can_table(table: dict, where: str, base_dir: str | Path | None = None)
             roles[role].append(msg.name)
     if not messages:
         raise CanError(f"{where}: can.messages: no messages (give messages or a dbc file)")
+    return roles
 
-    chosen = {}
-    for role in _ROLES:
-        named = table.get(role)
-        if named is not None and not isinstance(named, str):
-            raise CanError(f"{where}: can.{role}: must be a message name (got {named!r})")
-        if len(roles[role]) > 1:
-            first, second = roles[role][:2]
-            raise CanError(
-                f"{where}: can.messages: role {role!r} given to {first!r} and {second!r}"
-            )
-        tagged = roles[role][0] if roles[role] else None
-        if named is not None and tagged is not None and named != tagged:
-            raise CanError(
-                f"{where}: can.{role}: {named!r} disagrees with role = {role!r} on {tagged!r}"
-            )
-        chosen[role] = named if named is not None else tagged
-        if chosen[role] is None:
-            raise CanError(
-                f"{where}: can.{role}: missing (name the message, or set role = \"{role}\" on one)"
-            )
-    try:
-        return CanSpec(
-            messages=tuple(messages),
-            sensor=chosen["sensor"],
-            actuator=chosen["actuator"],
-            bit_rate=float(bit_rate),
-            frame_bits_paper=l_bits,
-            dbc=dbc_path,
+
+def _role_message(table: dict, where: str, role: str, tagged_names: list[str]) -> str:
+    """The message of ``role``: named by ``can.<role>`` or tagged ``role = ...`` on one message, both agreeing."""
+    named = table.get(role)
+    if named is not None and not isinstance(named, str):
+        raise CanError(f"{where}: can.{role}: must be a message name (got {named!r})")
+    if len(tagged_names) > 1:
+        first, second = tagged_names[:2]
+        raise CanError(
+            f"{where}: can.messages: role {role!r} given to {first!r} and {second!r}"
         )
-    except CanError as exc:
-        raise CanError(f"{where}: {exc}") from None
+    tagged = tagged_names[0] if tagged_names else None
+    if named is not None and tagged is not None and named != tagged:
+        raise CanError(
+            f"{where}: can.{role}: {named!r} disagrees with role = {role!r} on {tagged!r}"
+        )
+    chosen = named if named is not None else tagged
+    if chosen is None:
+        raise CanError(
+            f"{where}: can.{role}: missing (name the message, or set role = \"{role}\" on one)"
+        )
+    return chosen
 
 
 def default_can_spec() -> CanSpec:
