@@ -107,7 +107,7 @@ from codegen import __version__
 from codegen.base.config import Config
 from codegen.base.errors import CodegenError
 from codegen.emit.a2l_numbers import numbers_of
-from codegen.emit.context import NUMERIC_TYPES, TEMPLATE_DIR
+from codegen.emit.context import NUMERIC_TYPES, TEMPLATE_DIR, CField
 
 __all__ = ["A2lError", "A2lFile", "EXAMPLE_INSTANCE", "EXAMPLE_OUTPUTS", "UPDATE_COMMAND", "CALIBRATION_FACTOR",
            "a2l_file", "default_out"]
@@ -151,39 +151,6 @@ class A2lFile:
 def default_out(cfg: Config) -> Path:
     """``<prefix>.a2l`` in the current folder."""
     return Path(f"{cfg.codegen.prefix}.a2l")
-
-
-# --- what the header declares -------------------------------------------------
-
-@dataclass(frozen=True)
-class _Field:
-    name: str
-    ctype: str          # "real", "uint16_t", "uint32_t", "bool"
-    count: int | None   # None: a scalar
-    doc: str
-
-
-def _header_facts(header: str, names: dict) -> tuple[dict[str, int], dict[str, list[_Field]]]:
-    """The integer macros and the fields of the instance and output structs of the rendered header."""
-    macros = {m.group(1): int(m.group(2)) for m in re.finditer(r"^#define (\w+) (\d+)u$", header, re.M)}
-    structs = {}
-    for key in ("instance_t", "out_t"):
-        m = re.search(r"^typedef struct \{\n((?:[^}\n]*\n)*?)\} " + re.escape(names[key]) + ";$", header, re.M)
-        if m is None:
-            raise A2lError(f"the rendered header declares no {names[key]}")
-        fields = []
-        for line in m.group(1).rstrip("\n").splitlines():
-            f = re.match(r"\s+(\w+) (\w+)(?:\[(\w+)\])?;\s*/\*\*< (.*?) \*/\s*\Z", line)
-            if f is None:
-                raise A2lError(f"{names[key]}: cannot read the field line {line.strip()!r}")
-            ctype = "real" if f.group(1) == names["real_t"] else f.group(1)
-            if ctype != "real" and ctype not in _INT_TYPES:
-                raise A2lError(f"{names[key]}.{f.group(2)}: no A2L type for {f.group(1)}")
-            count = None if f.group(3) is None else (macros[f.group(3)] if f.group(3) in macros
-                                                     else int(f.group(3)))
-            fields.append(_Field(f.group(2), ctype, count, f.group(4)))
-        structs[key] = fields
-    return macros, structs
 
 
 # --- the ELF ------------------------------------------------------------------
@@ -405,7 +372,7 @@ def _locate(elf: _Elf, objs: list[_Object], path: str | None, type_name: str, op
     return found[0]
 
 
-def _check_struct(elf: _Elf, obj: _Object, fields: list[_Field], real_bytes: int,
+def _check_struct(elf: _Elf, obj: _Object, fields: tuple[CField, ...], real_bytes: int,
                   real_encoding: int = _DW_ATE_FLOAT) -> dict[str, int]:
     """Member offsets of ``obj``, after checking its members are the header's fields."""
     t = obj.type
@@ -569,76 +536,230 @@ def a2l_file(cfg: Config, elf: str | Path | None = None, *, instance: str | None
     (True, 'task.gpc')
     """
     from codegen.emit.build import variant_context
-    from codegen.emit.context import render_variant
 
     for option, value in (("--instance", instance), ("--outputs", outputs)):
         if value and not _PATH.match(value):
             raise A2lError(f"{option}: {value!r} is not a C object path like task.gpc, gpc or gpcs[1]")
     ctx = variant_context(cfg, analyse=False)
-    names = ctx["names"]
-    header = render_variant(ctx)[ctx["files"]["h"]]
-    macros, structs = _header_facts(header, names)
-    prefix, upper = ctx["prefix"], ctx["prefix"].upper()
-    bits = sorted(((v, k[len(upper) + len("_STATUS_"):]) for k, v in macros.items()
-                   if k.startswith(upper + "_STATUS_")))
-    real_bytes = ctx["real_bytes"]
     nums = numbers_of(ctx)
-    sc = nums.scale
-    a2l_name = name or f"{prefix}.a2l"
-    notes: list[str] = []
-
-    # Addresses: the ELF's, or placeholders.
+    a2l_name = name or f"{ctx['prefix']}.a2l"
     if elf is not None:
-        img = _Elf(Path(elf))
-        symbol = names["tables"]
-        if symbol not in img.symbols:
-            raise A2lError(f"{img.path}: no global object {symbol} in the symbol table (an image of another "
-                           f"controller or prefix, or a stripped one?)")
-        table_address, size = img.symbols[symbol]
-        if size != ctx["table_bytes"]:
-            raise A2lError(f"{img.path}: {symbol} is {size} bytes, the design's table {ctx['table_bytes']} "
-                           f"(an image of another design)")
-        if img.variables is None:
-            raise A2lError(f"{img.path}: no DWARF debug information (link with -g): the instance's address and "
-                           f"member offsets come from it")
-        objs = img.objects()
-        _check_table_layout(img, objs, symbol, table_address, ctx)
-        inst = _locate(img, objs, instance, names["instance_t"], "--instance", True)
-        outs = None if outputs == "" else _locate(img, objs, outputs or None, names["out_t"], "--outputs",
-                                                  outputs is not None)
-        inst_off = _check_struct(img, inst, structs["instance_t"], real_bytes, nums.encoding)
-        outs_off = (_check_struct(img, outs, structs["out_t"], real_bytes, nums.encoding)
-                    if outs is not None else {})
-        little = img.little
-        if outs is None:
-            notes.append(f"{img.path}: no static {names['out_t']}: the outputs of the step are not described "
-                         f"(u_prev, row and status of the instance are)")
-        source = {"elf": Path(elf).name, "elf_sha256": img.sha256}
-        inst_path, inst_addr = inst.path, inst.address
-        outs_path, outs_addr = (outs.path, outs.address) if outs is not None else (None, 0)
+        at = _placement_from_elf(Path(elf), ctx, nums, instance, outputs)
     else:
-        table_address, little = 0, True
-        inst_path = instance or EXAMPLE_INSTANCE
-        outs_path = None if outputs == "" else (outputs or EXAMPLE_OUTPUTS)
-        inst_addr = outs_addr = 0
-        inst_off = {f.name: 0 for f in structs["instance_t"]}
-        outs_off = {f.name: 0 for f in structs["out_t"]}
-        source = None
-        notes.append(f"no --elf: every address is a placeholder (0); fill them in with "
-                     f"{UPDATE_COMMAND.format(a2l=a2l_name)}")
-    placeholder = elf is None
+        at = _placeholders(ctx, instance, outputs, a2l_name)
+    d = _Description(cfg, ctx, nums, at, _Builder(f"{ctx['prefix']}.{nums.datatype}", at.placeholder))
+    text = _render(_template_context(d, a2l_name))
+    b = d.builder
+    return A2lFile(text=text, characteristics=len(b.characteristics), measurements=len(b.measurements),
+                   placeholder=at.placeholder, table_address=at.table_address, instance=at.instance,
+                   outputs=at.outputs, byte_order="little" if at.little else "big", notes=at.notes)
 
-    rtype = nums.datatype
-    b = _Builder(f"{prefix}.{rtype}", placeholder)
-    y_unit, u_unit = cfg.model.y_unit, cfg.model.u_unit
-    cm = {k: f"{prefix}.{k}" for k in ("y", "u", "gain", "ratio", "samples", "count", "bool", "status", "bit")}
 
-    # The gain table.
-    tp = names["tables"]
-    s = real_bytes
+# --- where the objects are --------------------------------------------------------
+
+@dataclass(frozen=True)
+class _Placement:
+    """Addresses of the table, the instance and the outputs, and the member offsets, from an ELF or placeholders."""
+
+    placeholder: bool
+    table_address: int
+    little: bool
+    instance: str
+    instance_address: int
+    instance_offsets: dict
+    outputs: str | None
+    outputs_address: int
+    outputs_offsets: dict
+    source: dict | None
+    notes: tuple[str, ...]
+
+
+def _placeholders(ctx: dict, instance: str | None, outputs: str | None, a2l_name: str) -> _Placement:
+    lay = ctx["layout"]
+    return _Placement(
+        placeholder=True, table_address=0, little=True, instance=instance or EXAMPLE_INSTANCE, instance_address=0,
+        instance_offsets={f.name: 0 for f in lay.instance},
+        outputs=None if outputs == "" else (outputs or EXAMPLE_OUTPUTS), outputs_address=0,
+        outputs_offsets={f.name: 0 for f in lay.outputs}, source=None,
+        notes=(f"no --elf: every address is a placeholder (0); fill them in with "
+               f"{UPDATE_COMMAND.format(a2l=a2l_name)}",))
+
+
+def _placement_from_elf(path: Path, ctx: dict, nums, instance: str | None, outputs: str | None) -> _Placement:
+    """The objects in the image, after checking the table's size and layout and the structs' members."""
+    names, lay, real_bytes = ctx["names"], ctx["layout"], ctx["real_bytes"]
+    img = _Elf(path)
+    symbol = names["tables"]
+    if symbol not in img.symbols:
+        raise A2lError(f"{img.path}: no global object {symbol} in the symbol table (an image of another "
+                       f"controller or prefix, or a stripped one?)")
+    table_address, size = img.symbols[symbol]
+    if size != ctx["table_bytes"]:
+        raise A2lError(f"{img.path}: {symbol} is {size} bytes, the design's table {ctx['table_bytes']} "
+                       f"(an image of another design)")
+    if img.variables is None:
+        raise A2lError(f"{img.path}: no DWARF debug information (link with -g): the instance's address and "
+                       f"member offsets come from it")
+    objs = img.objects()
+    _check_table_layout(img, objs, symbol, table_address, ctx)
+    inst = _locate(img, objs, instance, names["instance_t"], "--instance", True)
+    outs = None if outputs == "" else _locate(img, objs, outputs or None, names["out_t"], "--outputs",
+                                              outputs is not None)
+    inst_off = _check_struct(img, inst, lay.instance, real_bytes, nums.encoding)
+    outs_off = _check_struct(img, outs, lay.outputs, real_bytes, nums.encoding) if outs is not None else {}
+    notes = ()
+    if outs is None:
+        notes = (f"{img.path}: no static {names['out_t']}: the outputs of the step are not described "
+                 f"(u_prev, row and status of the instance are)",)
+    return _Placement(
+        placeholder=False, table_address=table_address, little=img.little, instance=inst.path,
+        instance_address=inst.address, instance_offsets=inst_off,
+        outputs=None if outs is None else outs.path, outputs_address=0 if outs is None else outs.address,
+        outputs_offsets=outs_off, source={"elf": path.name, "elf_sha256": img.sha256}, notes=notes)
+
+
+# --- the description ------------------------------------------------------------------
+
+class _Description:
+    """The characteristics, measurements and groups of one variant, built into ``builder`` in file order."""
+
+    def __init__(self, cfg: Config, ctx: dict, nums, at: _Placement, builder: _Builder):
+        self.cfg, self.ctx, self.nums, self.at, self.builder = cfg, ctx, nums, at, builder
+        prefix = ctx["prefix"]
+        self.prefix, self.upper = prefix, prefix.upper()
+        self.cm = {k: f"{prefix}.{k}" for k in ("y", "u", "gain", "ratio", "samples", "count", "bool", "status",
+                                                  "bit")}
+        self.bits = list(ctx["layout"].status_bits)
+        self.lim = _limits(cfg, ctx, nums)
+        limits, per_family, row_groups = self._table()
+        inst_sc, inst_arr, inst_bits = self._struct("instance", at.instance, at.instance_address,
+                                                    at.instance_offsets, "instance")
+        b = builder
+        sub = [b.group(f"{prefix}.limits", "voltage limits and operating point", characteristics=limits),
+               *(b.group(f"{prefix}.{k}", f"{k} of every design row, in order of the delay d",
+                         characteristics=per_family[k]) for k in ("T", "S", "R")),
+               b.group(f"{prefix}.rows", "one group per design row (delay d)", sub_groups=row_groups),
+               b.group(f"{prefix}.instance", f"state of the controller instance {at.instance}",
+                       measurements=inst_sc + inst_bits, sub_groups=inst_arr)]
+        if at.outputs is not None:
+            out_sc, out_arr, out_bits = self._struct("outputs", at.outputs, at.outputs_address,
+                                                     at.outputs_offsets, "outputs")
+            sub.append(b.group(f"{prefix}.outputs", f"outputs of the last step, {at.outputs}",
+                               measurements=out_sc + out_bits, sub_groups=out_arr))
+        b.groups.insert(0, {"name": prefix, "text": _text(f"networked GPC {prefix} ({ctx['method']}, "
+                                                           f"{ctx['numeric_type']})"),
+                            "root": True, "characteristics": [], "measurements": [], "sub_groups": sub})
+        b.groups = _reader_order(b.groups, prefix)
+
+    def _table(self) -> tuple[list[str], dict[str, list[str]], list[str]]:
+        """The gain table: the limits, then per row T, S, R; (limit names, names per family, row groups)."""
+        ctx, b, cm, lim, prefix = self.ctx, self.builder, self.cm, self.lim, self.prefix
+        tp, s, address = ctx["names"]["tables"], ctx["real_bytes"], self.at.table_address
+        n_y, n_du = ctx["n_y"], ctx["n_du"]
+        row_bytes = (1 + n_y + n_du) * s
+        limits = [
+            b.characteristic(f"{tp}.u_min", address, "VALUE", "lower voltage limit u_min", cm["u"], lim["u"],
+                             f"{prefix}.u_min"),
+            b.characteristic(f"{tp}.u_max", address + s, "VALUE", "upper voltage limit u_max", cm["u"],
+                             lim["u"], f"{prefix}.u_max"),
+            b.characteristic(f"{tp}.u0", address + 2 * s, "VALUE", "operating-point voltage u0 (used by init)",
+                             cm["u"], lim["u"], f"{prefix}.u0"),
+            b.characteristic(f"{tp}.y0", address + 3 * s, "VALUE", "operating-point output y0 (used by init)",
+                             cm["y"], lim["y"], f"{prefix}.y0"),
+        ]
+        s_axis = {"compu": cm["samples"], "n": n_y, "lower": 0, "upper": n_y - 1, "offset": 0}
+        r_axis = {"compu": cm["samples"], "n": n_du, "lower": 1, "upper": n_du, "offset": 1}
+        per_family: dict[str, list[str]] = {"T": [], "S": [], "R": []}
+        row_groups = []
+        for i, row in enumerate(ctx["rows"]):
+            d = row["d"]
+            base = address + 4 * s + i * row_bytes
+            where = f"d = {d} samples (row {i})"
+            t_name = b.characteristic(f"{tp}.rows[{i}].t", base, "VALUE",
+                                      f"T of the design for {where}: coefficient of the setpoint r(k)", cm["gain"],
+                                      lim["T"], f"{prefix}.T_d{d}")
+            s_name = b.characteristic(f"{tp}.rows[{i}].s", base + s, "CURVE",
+                                      f"S[0..{n_y - 1}] of the design for {where}: coefficients of y(k-j) over "
+                                      f"the lag j", cm["gain"], lim["S"], f"{prefix}.S_d{d}", dict(s_axis))
+            r_name = b.characteristic(f"{tp}.rows[{i}].r", base + (1 + n_y) * s, "CURVE",
+                                      f"R[1..{n_du}] of the design for {where}: coefficients of du(k-j) over "
+                                      f"the lag j (R[0] = 1 is not stored)", cm["ratio"], lim["R"],
+                                      f"{prefix}.R_d{d}", dict(r_axis))
+            for family, n in (("T", t_name), ("S", s_name), ("R", r_name)):
+                per_family[family].append(n)
+            row_groups.append(b.group(f"{prefix}.d{d}", f"the design for {where}: T, S, R",
+                                      characteristics=[t_name, s_name, r_name]))
+        return limits, per_family, row_groups
+
+    def _semantics(self, struct: str, f: CField) -> tuple[str, float, float]:
+        """(conversion, lower, upper) of a struct member: its unit and its value range."""
+        ctx, nums, cm, sc = self.ctx, self.nums, self.cm, self.nums.scale
+        n_rows = ctx["n_delays"]
+        if nums.linear:
+            du_span = (ctx["u_max"] - ctx["u_min"]) * sc["u"]
+        else:
+            real = NUMERIC_TYPES[ctx["numeric_type"]][3]
+            du_span = float(real(ctx["u_max"]) - real(ctx["u_min"]))
+        y_max = nums.physical_max("y")
+        u_lo, u_hi = ctx["u_min"] * sc["u"], ctx["u_max"] * sc["u"]
+        status_max = 0
+        for v, _ in self.bits:
+            status_max |= v
+        table = {
+            "yh": (cm["y"], -y_max, y_max), "r_prev": (cm["y"], -y_max, y_max),
+            "yb": (cm["y"], -y_max, y_max),
+            "duh": (cm["u"], -du_span, du_span),
+            "u_prev": (cm["u"], u_lo, u_hi), "u": (cm["u"], u_lo, u_hi),
+            "tau_ring": (cm["samples"], 0, 65535), "tau_sum": (cm["samples"], 0, 65535 * ctx["window"]),
+            "tau_pos": (cm["count"], 0, ctx["window"] - 1), "tau_count": (cm["count"], 0, ctx["window"]),
+            "seen": (cm["bool"], 0, 1), "yb_have": (cm["bool"], 0, 1),
+            "yb_pos": (cm["count"], 0, max(ctx["buffer_delay"], 0)),
+            "row": (cm["count"], 0, n_rows - 1),
+            "delay": (cm["samples"], ctx["d_row0"], ctx["d_row0"] + n_rows - 1),
+            "status": (cm["status"], 0, status_max),
+        }
+        if f.name not in table:
+            raise A2lError(f"{ctx['names'][struct]}.{f.name}: codegen.emit.a2l has no unit or range for this field")
+        compu, lo, hi = table[f.name]
+        # A display range must not be empty (one table row: row 0..0): a2ltool reads equal
+        # limits as unset, and a plot cannot scale to them.
+        return compu, lo, hi if hi > lo else lo + 1
+
+    def _struct(self, which: str, path: str, base: int, offsets: dict[str, int], what: str):
+        """(scalar measurements, array groups, status bit measurements) of the instance or the outputs."""
+        b, prefix, real_bytes = self.builder, self.prefix, self.ctx["real_bytes"]
+        struct, fields = (("instance_t", self.ctx["layout"].instance) if which == "instance" else
+                          ("out_t", self.ctx["layout"].outputs))
+        scalars, arrays, bit_names = [], [], []
+        for f in fields:
+            compu, lo, hi = self._semantics(struct, f)
+            if f.ctype == "real":
+                datatype, size = self.nums.datatype, real_bytes
+            else:
+                datatype, size = _INT_TYPES[f.ctype][0], _INT_TYPES[f.ctype][1]
+            doc = f"{what} {f.name}: {f.doc}"
+            if f.count is None:
+                scalars.append(b.measurement(f"{path}.{f.name}", f"{path}.{f.name}", base + offsets[f.name],
+                                             datatype, doc, compu, lo, hi))
+            else:
+                elems = [b.measurement(f"{path}.{f.name}[{j}]", f"{path}.{f.name}[{j}]",
+                                       base + offsets[f.name] + j * size, datatype,
+                                       f"{doc} (element {j})", compu, lo, hi) for j in range(f.count)]
+                arrays.append(b.group(f"{prefix}.{what}.{f.name}", f"{what} {f.name}[0..{f.count - 1}]: {f.doc}",
+                                      measurements=elems))
+            if f.name == "status":
+                for v, bit in self.bits:
+                    bit_names.append(b.measurement(f"{path}.status.{bit}", f"{path}.status",
+                                                   base + offsets["status"], datatype,
+                                                   f"{what} status bit {self.upper}_STATUS_{bit} ({v})",
+                                                   self.cm["bit"], 0, 1, bit_mask=v))
+        return scalars, arrays, bit_names
+
+
+def _limits(cfg: Config, ctx: dict, nums) -> dict[str, float]:
+    """Calibration limits per family (T, S, R over all rows; u: the voltages; y: y0) in physical units."""
+    sc = nums.scale
     rows = ctx["rows"]
-    n_y, n_du = ctx["n_y"], ctx["n_du"]
-    row_bytes = (1 + n_y + n_du) * s
     fam = {
         "T": [r["t"] for r in rows],
         "S": [v for r in rows for line in r["s_lines"] for v in line],
@@ -654,118 +775,12 @@ def a2l_file(cfg: Config, elf: str | Path | None = None, *, instance: str | None
     reach = abs(b_sum / a_sum) * max(abs(ctx["u_min"]), abs(ctx["u_max"])) if a_sum != 0.0 else 0.0
     lim["y"] = _calibration_limit([ctx["y0"] * sc["y"]], nums.physical_max("y"),
                                   floor=min(reach, nums.physical_max("y")) if math.isfinite(reach) else 0.0)
-    limits = [
-        b.characteristic(f"{tp}.u_min", table_address, "VALUE", "lower voltage limit u_min", cm["u"], lim["u"],
-                         f"{prefix}.u_min"),
-        b.characteristic(f"{tp}.u_max", table_address + s, "VALUE", "upper voltage limit u_max", cm["u"],
-                         lim["u"], f"{prefix}.u_max"),
-        b.characteristic(f"{tp}.u0", table_address + 2 * s, "VALUE", "operating-point voltage u0 (used by init)",
-                         cm["u"], lim["u"], f"{prefix}.u0"),
-        b.characteristic(f"{tp}.y0", table_address + 3 * s, "VALUE", "operating-point output y0 (used by init)",
-                         cm["y"], lim["y"], f"{prefix}.y0"),
-    ]
-    s_axis = {"compu": cm["samples"], "n": n_y, "lower": 0, "upper": n_y - 1, "offset": 0}
-    r_axis = {"compu": cm["samples"], "n": n_du, "lower": 1, "upper": n_du, "offset": 1}
-    per_family: dict[str, list[str]] = {"T": [], "S": [], "R": []}
-    row_groups = []
-    for i, row in enumerate(rows):
-        d = row["d"]
-        base = table_address + 4 * s + i * row_bytes
-        where = f"d = {d} samples (row {i})"
-        t_name = b.characteristic(f"{tp}.rows[{i}].t", base, "VALUE",
-                                  f"T of the design for {where}: coefficient of the setpoint r(k)", cm["gain"],
-                                  lim["T"], f"{prefix}.T_d{d}")
-        s_name = b.characteristic(f"{tp}.rows[{i}].s", base + s, "CURVE",
-                                  f"S[0..{n_y - 1}] of the design for {where}: coefficients of y(k-j) over the "
-                                  f"lag j", cm["gain"], lim["S"], f"{prefix}.S_d{d}", dict(s_axis))
-        r_name = b.characteristic(f"{tp}.rows[{i}].r", base + (1 + n_y) * s, "CURVE",
-                                  f"R[1..{n_du}] of the design for {where}: coefficients of du(k-j) over the "
-                                  f"lag j (R[0] = 1 is not stored)", cm["ratio"], lim["R"], f"{prefix}.R_d{d}",
-                                  dict(r_axis))
-        per_family["T"].append(t_name)
-        per_family["S"].append(s_name)
-        per_family["R"].append(r_name)
-        row_groups.append(b.group(f"{prefix}.d{d}", f"the design for {where}: T, S, R",
-                                  characteristics=[t_name, s_name, r_name]))
+    return lim
 
-    # The instance and the outputs.
-    status_max = 0
-    for v, _ in bits:
-        status_max |= v
 
-    def semantics(struct: str, f: _Field) -> tuple[str, float, float]:
-        n_rows = ctx["n_delays"]
-        if nums.linear:
-            du_span = (ctx["u_max"] - ctx["u_min"]) * sc["u"]
-        else:
-            du_span = float(NUMERIC_TYPES[ctx["numeric_type"]][3](ctx["u_max"]) -
-                            NUMERIC_TYPES[ctx["numeric_type"]][3](ctx["u_min"]))
-        y_max = nums.physical_max("y")
-        u_lo, u_hi = ctx["u_min"] * sc["u"], ctx["u_max"] * sc["u"]
-        table = {
-            "yh": (cm["y"], -y_max, y_max), "r_prev": (cm["y"], -y_max, y_max),
-            "yb": (cm["y"], -y_max, y_max),
-            "duh": (cm["u"], -du_span, du_span),
-            "u_prev": (cm["u"], u_lo, u_hi), "u": (cm["u"], u_lo, u_hi),
-            "tau_ring": (cm["samples"], 0, 65535), "tau_sum": (cm["samples"], 0, 65535 * ctx["window"]),
-            "tau_pos": (cm["count"], 0, ctx["window"] - 1), "tau_count": (cm["count"], 0, ctx["window"]),
-            "seen": (cm["bool"], 0, 1), "yb_have": (cm["bool"], 0, 1),
-            "yb_pos": (cm["count"], 0, max(ctx["buffer_delay"], 0)),
-            "row": (cm["count"], 0, n_rows - 1),
-            "delay": (cm["samples"], ctx["d_row0"], ctx["d_row0"] + n_rows - 1),
-            "status": (cm["status"], 0, status_max),
-        }
-        if f.name not in table:
-            raise A2lError(f"{names[struct]}.{f.name}: codegen.emit.a2l has no unit or range for this field")
-        compu, lo, hi = table[f.name]
-        # A display range must not be empty (one table row: row 0..0): a2ltool reads equal
-        # limits as unset, and a plot cannot scale to them.
-        return compu, lo, hi if hi > lo else lo + 1
-
-    def struct_measurements(struct: str, path: str, base: int, offsets: dict[str, int], what: str):
-        scalars, arrays, bit_names = [], [], []
-        for f in structs[struct]:
-            compu, lo, hi = semantics(struct, f)
-            if f.ctype == "real":
-                datatype, size = rtype, real_bytes
-            else:
-                datatype, size = _INT_TYPES[f.ctype][0], _INT_TYPES[f.ctype][1]
-            doc = f"{what} {f.name}: {f.doc}"
-            if f.count is None:
-                scalars.append(b.measurement(f"{path}.{f.name}", f"{path}.{f.name}", base + offsets[f.name],
-                                             datatype, doc, compu, lo, hi))
-            else:
-                elems = [b.measurement(f"{path}.{f.name}[{j}]", f"{path}.{f.name}[{j}]",
-                                       base + offsets[f.name] + j * size, datatype,
-                                       f"{doc} (element {j})", compu, lo, hi) for j in range(f.count)]
-                arrays.append(b.group(f"{prefix}.{what}.{f.name}", f"{what} {f.name}[0..{f.count - 1}]: {f.doc}",
-                                      measurements=elems))
-            if f.name == "status":
-                for v, bit in bits:
-                    bit_names.append(b.measurement(f"{path}.status.{bit}", f"{path}.status",
-                                                   base + offsets["status"], datatype,
-                                                   f"{what} status bit {upper}_STATUS_{bit} ({v})", cm["bit"], 0, 1,
-                                                   bit_mask=v))
-        return scalars, arrays, bit_names
-
-    inst_sc, inst_arr, inst_bits = struct_measurements("instance_t", inst_path, inst_addr, inst_off, "instance")
-    sub = [b.group(f"{prefix}.limits", "voltage limits and operating point", characteristics=limits),
-           b.group(f"{prefix}.T", "T of every design row, in order of the delay d", characteristics=per_family["T"]),
-           b.group(f"{prefix}.S", "S of every design row, in order of the delay d", characteristics=per_family["S"]),
-           b.group(f"{prefix}.R", "R of every design row, in order of the delay d", characteristics=per_family["R"]),
-           b.group(f"{prefix}.rows", "one group per design row (delay d)", sub_groups=row_groups),
-           b.group(f"{prefix}.instance", f"state of the controller instance {inst_path}",
-                   measurements=inst_sc + inst_bits, sub_groups=inst_arr)]
-    if outs_path is not None:
-        out_sc, out_arr, out_bits = struct_measurements("out_t", outs_path, outs_addr, outs_off, "outputs")
-        sub.append(b.group(f"{prefix}.outputs", f"outputs of the last step, {outs_path}",
-                           measurements=out_sc + out_bits, sub_groups=out_arr))
-    b.groups.insert(0, {"name": prefix, "text": _text(f"networked GPC {prefix} ({ctx['method']}, "
-                                                       f"{ctx['numeric_type']})"),
-                        "root": True, "characteristics": [], "measurements": [], "sub_groups": sub})
-
-    # Groups in the order a reader meets them: each after the group that holds it.
-    by_name = {g["name"]: g for g in b.groups}
+def _reader_order(groups: list[dict], root: str) -> list[dict]:
+    """Groups in the order a reader meets them: each after the group that holds it."""
+    by_name = {g["name"]: g for g in groups}
     ordered: list[dict] = []
 
     def visit(g: dict) -> None:
@@ -773,10 +788,14 @@ def a2l_file(cfg: Config, elf: str | Path | None = None, *, instance: str | None
         for n in g["sub_groups"]:
             visit(by_name[n])
 
-    visit(by_name[prefix])
-    b.groups = ordered
+    visit(by_name[root])
+    return ordered
 
-    # Conversions.
+
+def _conversions(d: _Description) -> tuple[list[dict], list[dict]]:
+    """(COMPU_METHODs, COMPU_VTABs): the units of y, u, the coefficients, samples, counts and the status."""
+    cm, nums, upper, sc = d.cm, d.nums, d.upper, d.nums.scale
+    y_unit, u_unit = d.cfg.model.y_unit, d.cfg.model.u_unit
     fmt_real = nums.fmt
     compu_methods = [
         {"name": cm["y"], "text": f"output y [{y_unit}]", "kind": "IDENTICAL", "format": fmt_real, "unit": y_unit},
@@ -785,8 +804,8 @@ def a2l_file(cfg: Config, elf: str | Path | None = None, *, instance: str | None
          "format": fmt_real, "unit": f"{u_unit}/{y_unit}"},
         {"name": cm["ratio"], "text": "R coefficients (du per du, dimensionless)", "kind": "IDENTICAL",
          "format": fmt_real, "unit": "-"},
-        {"name": cm["samples"], "text": f"delay, lag or age in samples of T = {_num(cfg.T)} s", "kind": "IDENTICAL",
-         "format": "%6.0", "unit": "samples"},
+        {"name": cm["samples"], "text": f"delay, lag or age in samples of T = {_num(d.cfg.T)} s",
+         "kind": "IDENTICAL", "format": "%6.0", "unit": "samples"},
         {"name": cm["count"], "text": "index or count", "kind": "IDENTICAL", "format": "%6.0", "unit": ""},
         {"name": cm["bool"], "text": "false / true", "kind": "TAB_VERB", "format": "%1.0", "unit": "",
          "vtab": f"{cm['bool']}.table"},
@@ -796,8 +815,8 @@ def a2l_file(cfg: Config, elf: str | Path | None = None, *, instance: str | None
          "vtab": f"{cm['bit']}.table"},
     ]
     combos = []
-    for k in range(len(bits) + 1):
-        for chosen in combinations(bits, k):
+    for k in range(len(d.bits) + 1):
+        for chosen in combinations(d.bits, k):
             combos.append((sum(v for v, _ in chosen), "|".join(n for _, n in chosen) or "OK"))
     vtabs = [
         {"name": f"{cm['bool']}.table", "text": "bool", "entries": [("0", "false"), ("1", "true")], "default": None},
@@ -814,39 +833,40 @@ def a2l_file(cfg: Config, elf: str | Path | None = None, *, instance: str | None
         for c, family in zip(compu_methods, ("y", "u", "gain", "ratio")):
             c["kind"], c["coeffs"] = "LINEAR", f"{_num(sc[family])} 0"
             c["text"] = _text(c["text"] + f", counts of 2^-{int(round(-math.log2(sc[family])))}")
+    return compu_methods, vtabs
 
-    constants = [(k, str(v)) for k, v in macros.items() if k.startswith(upper + "_")]
-    constants.append((f"{upper}_SAMPLE_TIME_S", _num(cfg.T)))
-    update = UPDATE_COMMAND.format(a2l=a2l_name)
-    template_ctx = {
+
+def _template_context(d: _Description, a2l_name: str) -> dict:
+    """What templates/gpc.a2l.j2 sees."""
+    ctx, at, b, lim = d.ctx, d.at, d.builder, d.lim
+    compu_methods, vtabs = _conversions(d)
+    constants = [(k, str(v)) for k, v in ctx["layout"].constants]
+    constants.append((f"{d.upper}_SAMPLE_TIME_S", _num(d.cfg.T)))
+    return {
         "file_name": a2l_name,
         "tool": f"codegen {__version__}",
         "sha256": ctx["sha256"],
-        "prefix": prefix,
+        "prefix": d.prefix,
         "method": ctx["method"],
         "numeric_type": ctx["numeric_type"],
-        "placeholder": placeholder,
-        "source": source,
-        "update_command": update,
-        "instance": inst_path,
-        "outputs": outs_path,
+        "placeholder": at.placeholder,
+        "source": at.source,
+        "update_command": UPDATE_COMMAND.format(a2l=a2l_name),
+        "instance": at.instance,
+        "outputs": at.outputs,
         "calibration_factor": f"{CALIBRATION_FACTOR:g}",
         "calibration": [(k, _num(v)) for k, v in (("u_min, u_max, u0", lim["u"]), ("y0", lim["y"]),
                                                    ("T", lim["T"]), ("S", lim["S"]), ("R", lim["R"]))],
-        "byte_order": "MSB_LAST" if little else "MSB_FIRST",
-        "record_layouts": [{"name": b.layout, "datatype": rtype}],
+        "byte_order": "MSB_LAST" if at.little else "MSB_FIRST",
+        "record_layouts": [{"name": b.layout, "datatype": d.nums.datatype}],
         "compu_methods": compu_methods,
         "compu_vtabs": vtabs,
         "constants": constants,
         "characteristics": b.characteristics,
         "measurements": b.measurements,
         "groups": b.groups,
-        "units": {"y": y_unit, "u": u_unit},
+        "units": {"y": d.cfg.model.y_unit, "u": d.cfg.model.u_unit},
     }
-    text = _render(template_ctx)
-    return A2lFile(text=text, characteristics=len(b.characteristics), measurements=len(b.measurements),
-                   placeholder=placeholder, table_address=table_address, instance=inst_path, outputs=outs_path,
-                   byte_order="little" if little else "big", notes=tuple(notes))
 
 
 def _render(ctx: dict, template_dir: Path | str = TEMPLATE_DIR) -> str:
