@@ -13,13 +13,16 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from codegen.base.errors import CodegenError
 from codegen.base.inputs import InputError, read_toml
 from codegen.base.limits import LimitError, check_config_limits, limit
 from codegen.base.required import missing_required
 from codegen.base.cnames import check_c_identifier
+
+if TYPE_CHECKING:
+    from codegen.base.canspec import CanSpec
 
 __all__ = [
     "ConfigError",
@@ -405,6 +408,10 @@ class Config:
     source: str = "<config>"
     # One-line warnings about the config itself (the Table 1 ω inconsistency), said once per run.
     notes: tuple[str, ...] = ()
+    # The validated [can] message set, None without one (codegen.network.can_frames.can_spec_of_config
+    # then takes the default). Left out of == and repr: config_to_toml does not write it, and the
+    # campaign digest is the repr of the config, so neither changes with it.
+    can: CanSpec | None = field(default=None, compare=False, repr=False)
 
 
 # --- parsing ---------------------------------------------------------------
@@ -535,7 +542,7 @@ def parse_config(data: dict, source: str = "<config>") -> Config:
         from codegen.base.canspec import CanError, parse_can_table
 
         try:
-            parse_can_table(data["can"], where, base_dir=base)
+            cfg = dataclasses.replace(cfg, can=parse_can_table(data["can"], where, base_dir=base))
         except CanError as exc:
             raise ConfigError(str(exc)) from None
     return cfg
@@ -573,11 +580,27 @@ def _gpc_with_defaults(table: Any, model_table: Any, where: str) -> GpcSpec:
     return spec
 
 
-def _check_ranges(cfg: Config, where: str) -> None:
-    def need(ok: bool, key: str, reason: str) -> None:
-        if not ok:
-            raise _fail(where, key, reason)
+class _Need:
+    """``need(ok, key, reason)``: raise the one-line ConfigError of ``key`` unless ``ok``."""
 
+    def __init__(self, where: str):
+        self.where = where
+
+    def __call__(self, ok: bool, key: str, reason: str) -> None:
+        if not ok:
+            raise _fail(self.where, key, reason)
+
+
+def _check_ranges(cfg: Config, where: str) -> None:
+    """Every range and cross-field rule, table by table, the first failure raised (ConfigError)."""
+    need = _Need(where)
+    for check in (_check_plant, _check_model, _check_identification, _check_gpc, _check_compare, _check_tune,
+                  _check_actuator, _check_codegen, _check_simulate):
+        check(cfg, need)
+
+
+def _check_plant(cfg: Config, need: _Need) -> None:
+    """sampling.T and [plant]: Table 1 within 10^6 either way, signs, the supply pressures."""
     p = cfg.plant
     need(1e-6 <= cfg.T <= 1.0, "sampling.T", f"must be in [1e-6, 1] s (got {cfg.T!r})")
     for f in dataclasses.fields(PlantParams):
@@ -602,6 +625,9 @@ def _check_ranges(cfg: Config, where: str) -> None:
     need(p.omega_source in ("derived", "listed"), "plant.omega_source",
          f"must be \"derived\" or \"listed\" (got {p.omega_source!r})")
 
+
+def _check_model(cfg: Config, need: _Need) -> None:
+    """[model]: the source, a monic A, a B with a steady-state gain."""
     m = cfg.model
     need(m.source in ("paper", "identified"), "model.source",
          f"must be \"paper\" or \"identified\" (got {m.source!r})")
@@ -609,6 +635,9 @@ def _check_ranges(cfg: Config, where: str) -> None:
     need(any(b != 0.0 for b in m.B), "model.B", "must have a non-zero coefficient")
     need(sum(m.B) != 0.0, "model.B", "B(1) = 0: the model has no steady-state gain")
 
+
+def _check_identification(cfg: Config, need: _Need) -> None:
+    """[identification]: the PRBS experiment."""
     ident = cfg.identification
     need(ident.amplitude > 0, "identification.amplitude", f"must be > 0 (got {ident.amplitude!r})")
     need(2 <= ident.prbs_bits <= 20, "identification.prbs_bits", f"must be in 2..20 (got {ident.prbs_bits})")
@@ -621,6 +650,9 @@ def _check_ranges(cfg: Config, where: str) -> None:
          f"{ident.validation_seed})")
     need(ident.settle_time >= 0, "identification.settle_time", f"must be >= 0 (got {ident.settle_time!r})")
 
+
+def _check_gpc(cfg: Config, need: _Need) -> None:
+    """[gpc]: horizons, weights, the delay range, the schedule window and the buffered receiver."""
     g = cfg.gpc
     need(g.d_min >= 0, "gpc.d_min", f"must be >= 0 (got {g.d_min})")
     need(g.d_max >= g.d_min, "gpc.d_max",
@@ -641,7 +673,7 @@ def _check_ranges(cfg: Config, where: str) -> None:
          f"must be \"message\" or \"age\" (got {g.schedule_tau!r})")
     need(g.horizon_rule in ("paper", "free"), "gpc.horizon_rule",
          f"must be \"paper\" or \"free\" (got {g.horizon_rule!r})")
-    _check_t_filter(g.t_filter, where)
+    _check_t_filter(g.t_filter, need.where)
     need(g.buffer_delay == -1 or 0 <= g.buffer_delay <= 1000, "gpc.buffer_delay",
          f"must be in 0..1000, or -1 for the network's sensor delay bound (got {g.buffer_delay})")
     need(g.buffered_design_delay >= -1, "gpc.buffered_design_delay",
@@ -649,6 +681,9 @@ def _check_ranges(cfg: Config, where: str) -> None:
     need(g.lambda_buffered >= 0 or g.lambda_buffered == -1.0, "gpc.lambda_buffered",
          f"must be >= 0, or omitted to use gpc.lambda (got {g.lambda_buffered!r})")
 
+
+def _check_compare(cfg: Config, need: _Need) -> None:
+    """[pi], [compare] and [compare.spread] (with the robust requirements that need spread plants)."""
     pi = cfg.pi
     need(pi.tau_cl_factor > 0, "pi.tau_cl_factor", f"must be > 0 (got {pi.tau_cl_factor!r})")
     cmp_ = cfg.compare
@@ -684,6 +719,10 @@ def _check_ranges(cfg: Config, where: str) -> None:
          "compare.spread.parameters",
          "no spread plants, but requirements.robust_* are checked; name parameters or set those bounds to inf")
     need(1 <= sp.runs <= 100_000, "compare.spread.runs", f"must be in 1..100000 (got {sp.runs})")
+
+
+def _check_tune(cfg: Config, need: _Need) -> None:
+    """[tune] candidate lists and budgets, then [requirements] bounds."""
     tu = cfg.tune
     for key, lo, hi, integer in (("hc", 1, limit("gpc.hc"), True), ("hp_after_delay", 1, limit("gpc.hp_after_delay"), True),
                                  ("lam", 0, 1e12, False),
@@ -701,6 +740,10 @@ def _check_ranges(cfg: Config, where: str) -> None:
         v = getattr(rq, f.name)
         need(v >= 0, f"requirements.{f.name}", f"must be >= 0 (got {v!r})")
 
+
+def _check_actuator(cfg: Config, need: _Need) -> None:
+    """[actuator]: the limits, and every voltage of the other tables within them."""
+    m, ident = cfg.model, cfg.identification
     a = cfg.actuator
     need(a.u_max > a.u_min, "actuator.u_max", f"must exceed actuator.u_min (got {a.u_max!r} <= {a.u_min!r})")
     if cfg.codegen.numeric_type == "float32":
@@ -717,6 +760,10 @@ def _check_ranges(cfg: Config, where: str) -> None:
          f"the PRBS levels {ident.u0 - ident.amplitude:g}..{ident.u0 + ident.amplitude:g} V leave the actuator "
          f"range [{a.u_min!r}, {a.u_max!r}] V")
 
+
+def _check_codegen(cfg: Config, need: _Need) -> None:
+    """[codegen] and [codegen.fixed]: method, numeric type, formats, ranges and the C prefix."""
+    m = cfg.model
     c = cfg.codegen
     need(c.method in METHODS, "codegen.method",
          f"must be one of {', '.join(repr(m) for m in METHODS)} (got {c.method!r})")
@@ -745,8 +792,11 @@ def _check_ranges(cfg: Config, where: str) -> None:
     try:
         check_prefix(c.prefix)
     except RenderError as exc:
-        raise _fail(where, "codegen.prefix", str(exc)) from None
+        raise _fail(need.where, "codegen.prefix", str(exc)) from None
 
+
+def _check_simulate(cfg: Config, need: _Need) -> None:
+    """[simulate]: the open-loop experiment's input."""
     s = cfg.simulate
     need(s.input in ("step", "prbs", "csv"), "simulate.input",
          f"must be \"step\", \"prbs\" or \"csv\" (got {s.input!r})")

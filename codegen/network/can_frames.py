@@ -13,7 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from codegen.base.canspec import CanError, CanSpec, default_can_spec, load_dbc, parse_can_table
+from codegen.base.canspec import CanError, CanSpec, default_can_spec, load_dbc
+from codegen.base.config import Config, load_config
 
 __all__ = [
     "CanFramesError",
@@ -235,23 +236,22 @@ class LoopFrames:
 # --- reading and checking the DBC -----------------------------------------------------------
 
 
-def can_spec_of_config(config_path: str | Path) -> CanSpec:
+def can_spec_of_config(config: Config | str | Path) -> CanSpec:
     """The message set ``codegen can-bound`` analyses for this config: its ``[can]`` table, else the default.
+
+    Parameters
+    ----------
+    config : Config or path
+        A loaded configuration (its ``can``, parsed with it), or the path of one to load.
 
     Raises
     ------
-    CanError
-        If the config cannot be read or its ``[can]`` table is invalid.
+    codegen.base.config.ConfigError
+        If a config path cannot be read or is invalid (its ``[can]`` table included).
     """
-    import tomllib
-
-    from codegen.base.inputs import read_text_strict
-    from codegen.base.limits import limit
-
-    data = tomllib.loads(read_text_strict(config_path, limit("config file")))
-    if "can" in data:
-        return parse_can_table(data["can"], str(config_path), base_dir=Path(config_path).parent)
-    return default_can_spec()
+    if not isinstance(config, Config):
+        config = load_config(config)
+    return default_can_spec() if config.can is None else config.can
 
 
 def _load_cantools(path: Path):
