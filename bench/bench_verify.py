@@ -19,7 +19,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from codegen.base.config import load_config  # noqa: E402
-from verify.suite import verify_c_dir  # noqa: E402
+from verify.suite import VerifyOptions, verify_c_dir  # noqa: E402
 
 __all__ = ["main"]
 
@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def _time(**kw) -> float:
     t0 = time.perf_counter()
-    rep = verify_c_dir(load_config(ROOT / "configs/dq250.toml"), ROOT / "generated_c", **kw)
+    rep = verify_c_dir(load_config(ROOT / "configs/dq250.toml"), ROOT / "generated_c", VerifyOptions(**kw))
     if not rep.ok:
         raise SystemExit("verify failed: the benchmark needs a passing default config")
     return time.perf_counter() - t0

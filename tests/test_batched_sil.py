@@ -374,18 +374,18 @@ def test_verify_batched_runs_the_scenarios_and_its_groups_merge_to_one_batch(var
 def test_codegen_verify_batch_runs_the_batches_and_fails_on_a_one_ulp_fault(variants, tmp_path):
     """`codegen verify --batch M`: each scenario over M seeds in the child; a fault fails the variant, located."""
     from verify.report import summary_table
-    from verify.suite import verify_c_dir
+    from verify.suite import VerifyOptions, verify_c_dir
 
     cfg = _cfg(PAPER)
     _, v = variants[("average", "float32")]
     quick = dict(arm="off", long_n=0, scale=0.2, only=("step_up", "loss_30"), regression=False, coverage=False,
                  golden=False, build_root=BUILD_ROOT, batch=5)
-    rep = verify_c_dir(cfg, v.c_dir, **quick)
+    rep = verify_c_dir(cfg, v.c_dir, VerifyOptions(**quick))
     (vr,) = rep.variants
     assert rep.ok and [b["scenario"] for b in vr.batch] == ["step_up", "loss_30"]
     assert all(b["bit_exact"] and b["instances"] == 5 for b in vr.batch)
     assert "batch   " in summary_table(rep) and "5 instances per scenario" in vr.batch_note
-    bad = verify_c_dir(cfg, _coefficient_fault(v, tmp_path, 0), **quick)
+    bad = verify_c_dir(cfg, _coefficient_fault(v, tmp_path, 0), VerifyOptions(**quick))
     (bvr,) = bad.variants
     assert bad.exit_status == 1 and not all(b["bit_exact"] for b in bvr.batch)
     assert any(b["mismatch"] and b["mismatch"].startswith("instance ") for b in bvr.batch)

@@ -14,7 +14,7 @@ from codegen.base.config import load_config
 from codegen.design.methods import design_method
 from codegen.emit.context import c_real_literal
 from verify.coverage.tables import Recorded, table_coverage
-from verify.suite import verify_c_dir
+from verify.suite import VerifyOptions, verify_c_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "configs" / "dq250.toml"
@@ -33,7 +33,7 @@ def _c_dir(tmp_path: Path) -> Path:
 
 def _verify(d: Path, **kw):
     kw = {"arm": "off", "long_n": 0, "build_root": BUILD_ROOT, "golden": False, "regression": False, **kw}
-    return verify_c_dir(CFG, d, **kw)
+    return verify_c_dir(CFG, d, VerifyOptions(**kw))
 
 
 def _literal(value: float) -> str:

@@ -192,14 +192,15 @@ def test_zero_steady_state_error_is_exact():
 
 def test_codegen_verify_passes_a_16_bit_build_with_full_structural_coverage(tmp_path):
     """word_length 16: the runner takes 16-bit counts for every vector, the directed ones included."""
-    from verify.suite import verify_c_dir
+    from verify.suite import VerifyOptions, verify_c_dir
 
     cfg = _cfg(16, 32)
     c_dir = tmp_path / "c"
     c_dir.mkdir()
     for name, text in render_files(cfg, numeric_type="fixed").items():
         (c_dir / name).write_text(text)
-    rep = verify_c_dir(cfg, c_dir, arm="off", long_n=0, scale=0.2, only=("step_up", "faults"), golden=False)
+    rep = verify_c_dir(cfg, c_dir, VerifyOptions(arm="off", long_n=0, scale=0.2, only=("step_up", "faults"),
+                                                 golden=False))
     (vr,) = rep.variants
     assert rep.ok, [s.mismatch for s in vr.scenarios]
     st = vr.structural

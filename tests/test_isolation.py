@@ -27,7 +27,7 @@ from verify.binding.isolation import Timeout
 from verify.report import report_json, summary_table
 from verify.sil.scenarios import default_scenarios
 from verify.sil.loop import make_plant, prepare_links, run_sil
-from verify.suite import verify_c_dir
+from verify.suite import VerifyOptions, verify_c_dir
 from verify.binding.twin import CBinding, make_twin
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -110,7 +110,7 @@ def test_a_faulting_step_fails_the_variant_with_the_sample_and_its_inputs(tmp_pa
     k = _first_hit(clean)
     assert clean.tau[k] == TAU and k > 100, "the fault must strike after some samples"
     d = _write(_inject(render_files(cfg, analyse=False), "clutch_gpc", kind, TAU), tmp_path / "c")
-    rep = verify_c_dir(cfg, d, **QUICK, timeout=SHORT)
+    rep = verify_c_dir(cfg, d, VerifyOptions(**QUICK, timeout=SHORT))
     assert rep.exit_status == 1
     (vr,) = rep.variants
     _check_fault(vr.fault, kind, "scenario", "step_up", k,
@@ -157,7 +157,7 @@ def test_a_fault_in_a_directed_vector_names_the_vector(tmp_path, cfg):
     name, k, inp = hits[0]
     assert name == "statuses"
     d = _write(_inject(render_files(cfg, analyse=False), "clutch_gpc", "segfault", tau, also=""), tmp_path / "c")
-    rep = verify_c_dir(cfg, d, **{**QUICK, "coverage": True})
+    rep = verify_c_dir(cfg, d, VerifyOptions(**{**QUICK, "coverage": True}))
     (vr,) = rep.variants
     assert rep.exit_status == 1 and all(s.bit_exact for s in vr.scenarios)
     f = vr.fault
@@ -173,7 +173,7 @@ def test_the_other_variants_still_run(tmp_path, cfg):
     need_tool("cc")
     files = render_all(cfg, True, analyse=False)
     d = _write(_inject(files, "clutch_gpc_gs", "segfault", TAU), tmp_path / "c")
-    rep = verify_c_dir(cfg, d, **QUICK)
+    rep = verify_c_dir(cfg, d, VerifyOptions(**QUICK))
     by = {v.variant.prefix: v for v in rep.variants}
     assert set(by) == {"clutch_gpc_gs", "clutch_gpc_avg", "clutch_gpc_id", "clutch_gpc_buf", "clutch_gpc_fx"}
     assert rep.exit_status == 1
@@ -186,7 +186,8 @@ def test_the_other_variants_still_run(tmp_path, cfg):
 def test_the_normal_path_is_bit_exact_with_every_check(cfg):
     """The committed C through the child: scenarios, regression, coverage and golden, all as before."""
     need_tool("cc")
-    rep = verify_c_dir(cfg, ROOT / "generated_c", arm="off", long_n=0, scale=SCALE, build_root=BUILD_ROOT)
+    opts = VerifyOptions(arm="off", long_n=0, scale=SCALE, build_root=BUILD_ROOT)
+    rep = verify_c_dir(cfg, ROOT / "generated_c", opts)
     assert rep.ok, summary_table(rep)
     (vr,) = rep.variants
     assert vr.fault is None and vr.golden.ok and vr.coverage.complete and vr.other_type

@@ -57,12 +57,13 @@ def test_the_same_traces_give_the_same_bytes_and_a_one_bit_change_shows():
 
 def test_verify_mdf_holds_the_c_outputs_of_every_run(tmp_path):
     need_tool("cc")
-    from verify.suite import verify_c_dir
+    from verify.suite import VerifyOptions, verify_c_dir
     from verify.sil.traces import sil_traces
 
     cfg = load_config(PAPER)
-    rep = verify_c_dir(cfg, ROOT / "generated_c", arm="off", only=("step_up", "loss_10"), long_n=0,
-                       regression=False, golden=False, coverage=False, traces=True)
+    opts = VerifyOptions(arm="off", only=("step_up", "loss_10"), long_n=0, regression=False, golden=False,
+                         coverage=False, traces=True)
+    rep = verify_c_dir(cfg, ROOT / "generated_c", opts)
     (v,) = rep.variants
     assert rep.ok and set(v.traces) == {"step_up", "loss_10"}
     mdf = MDF(io.BytesIO(mdf_bytes(sil_traces(v.variant.prefix, v.traces, cfg.T))))

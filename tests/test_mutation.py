@@ -27,7 +27,7 @@ from codegen.emit.context import c_real_literal
 from verify.binding.cbuild import build_module
 from verify.regression.golden import compare_golden, golden_path
 from verify.sil.scenarios import default_scenarios
-from verify.suite import verify_c_dir
+from verify.suite import VerifyOptions, verify_c_dir
 from verify.binding.twin import CBinding, detect_variants
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -53,8 +53,8 @@ def c_copy(tmp_path, cfg):
 
 
 def _verify(cfg, c_dir, scenario):
-    rep = verify_c_dir(cfg, c_dir, arm="off", long_n=0, only=(scenario,), regression=False, golden=False,
-                       build_root=BUILD_ROOT)
+    rep = verify_c_dir(cfg, c_dir, VerifyOptions(arm="off", long_n=0, only=(scenario,), regression=False, golden=False,
+                                                 build_root=BUILD_ROOT))
     (s,) = rep.variants[0].scenarios
     return rep, s
 

@@ -23,7 +23,7 @@ from codegen.network.receiver import BatchMeasurementBuffer, MeasurementBuffer
 from codegen.base.netspec import NetworkSpec
 from codegen.network.links import realise
 from verify.binding.cbuild import build_module
-from verify.suite import verify_c_dir
+from verify.suite import VerifyOptions, verify_c_dir
 from verify.binding.twin import REAL, CBinding, compare_steps
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -204,7 +204,7 @@ def test_codegen_verify_passes_the_buffered_c_in_closed_loop_on_the_physical_pla
     arm = "require" if have_tool("arm-linux-gnueabihf-gcc") and have_tool("qemu-arm") else "off"
     cfg = _buffered_cfg()
     c_dir = _c_dir(tmp_path, cfg)
-    rep = verify_c_dir(cfg, c_dir, arm=arm, long_n=0, scale=0.2, build_root=BUILD_ROOT)
+    rep = verify_c_dir(cfg, c_dir, VerifyOptions(arm=arm, long_n=0, scale=0.2, build_root=BUILD_ROOT))
     (v,) = rep.variants
     assert v.variant.method == "buffered" and not v.problems
     assert v.scenarios and all(s.bit_exact and s.ok for s in v.scenarios)

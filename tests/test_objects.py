@@ -11,7 +11,7 @@ from tools import have_tool, need_tool
 from codegen.emit.build import render_files
 from codegen.base.config import load_config
 from verify.coverage.objects import STEP_STACK_LIMIT, check_objects
-from verify.suite import verify_c_dir
+from verify.suite import VerifyOptions, verify_c_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "configs" / "dq250.toml"
@@ -73,8 +73,8 @@ def test_each_kind_of_fault_is_caught(tmp_path, fault, expect):
 def test_a_violation_fails_codegen_verify_and_is_reported(tmp_path):
     d = _c_dir(tmp_path)
     _inject(d, STEP_OPEN, "static uint32_t calls;\n" + STEP_OPEN + "    calls++;\n")
-    rep = verify_c_dir(load_config(PAPER), d, arm="off", long_n=0, scale=0.2, build_root=BUILD_ROOT,
-                       only=("step_up",))
+    rep = verify_c_dir(load_config(PAPER), d, VerifyOptions(arm="off", long_n=0, scale=0.2, build_root=BUILD_ROOT,
+                                                            only=("step_up",)))
     (vr,) = rep.variants
     assert all(s.bit_exact for s in vr.scenarios)  # the counter does not change the bits here
     assert not vr.ok and rep.exit_status == 1

@@ -17,7 +17,7 @@ from codegen.cli import main
 from codegen.base.config import load_config
 from verify.regression.golden import GOLDEN_DIR, golden_path, read_golden
 from verify.report import summary_table
-from verify.suite import verify_c_dir
+from verify.suite import VerifyOptions, verify_c_dir
 from verify.binding.twin import detect_variants, interface_problems
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -36,7 +36,7 @@ def _write(files: dict[str, str], out: Path) -> Path:
 
 def _quick(cfg, c_dir, **kw):
     kw = {"arm": "off", "long_n": 0, "scale": 0.2, "build_root": BUILD_ROOT, **kw}
-    return verify_c_dir(cfg, c_dir, **kw)
+    return verify_c_dir(cfg, c_dir, VerifyOptions(**kw))
 
 
 def test_default_command_verifies_generated_c_with_the_long_run(tmp_path, capsys):
@@ -197,8 +197,9 @@ def test_golden_vectors_are_committed_and_round_trip(tmp_path):
     assert meta["numeric_type"] == "float32" and set(blocks) == {"step_up", "saturation", "faults"}
     # Writing from a run of the committed C reproduces the committed file byte for byte.
     gdir = tmp_path / "golden"
-    rep = verify_c_dir(cfg, GENERATED, arm="off", long_n=0, only=("step_up", "saturation", "faults"),
-                       regression=False, update_golden=True, golden_dir=gdir, build_root=BUILD_ROOT)
+    rep = verify_c_dir(cfg, GENERATED, VerifyOptions(arm="off", long_n=0, only=("step_up", "saturation", "faults"),
+                                                     regression=False, update_golden=True, golden_dir=gdir,
+                                                     build_root=BUILD_ROOT))
     assert rep.ok and rep.variants[0].golden.ok
     assert (gdir / path.name).read_bytes() == path.read_bytes()
 
@@ -218,8 +219,9 @@ def test_targets_select_where_the_c_runs_and_a_bad_name_is_one_line(tmp_path, ca
     assert err[-1].startswith("codegen: error: --target: unknown target(s) nonesuch")
     if not (have_tool("qemu-system-arm") and have_tool("arm-none-eabi-gcc")):
         return
-    rep = verify_c_dir(load_config(PAPER), GENERATED, arm="require", long_n=0, scale=0.2, build_root=BUILD_ROOT,
-                       only=("step_up", "prbs"), targets=("cortex-m0",))
+    opts = VerifyOptions(arm="require", long_n=0, scale=0.2, build_root=BUILD_ROOT, only=("step_up", "prbs"),
+                         targets=("cortex-m0",))
+    rep = verify_c_dir(load_config(PAPER), GENERATED, opts)
     (vr,) = rep.variants
     assert rep.ok and [t.target for t in vr.pil.targets] == ["cortex-m0"]
     assert all(s.arm == "not run" for s in vr.scenarios)  # armv7 not chosen

@@ -302,7 +302,7 @@ def test_the_regression_passes_with_a_t_filter_and_fails_on_a_perturbed_table(tm
     from verify.binding.cbuild import build_module
     from verify.report import summary_table
     from verify.sil.loop import CStepper
-    from verify.suite import verify_c_dir
+    from verify.suite import VerifyOptions, verify_c_dir
     from verify.binding.twin import CBinding
 
     need_tool()
@@ -312,8 +312,9 @@ def test_the_regression_passes_with_a_t_filter_and_fails_on_a_perturbed_table(tm
     good.mkdir()
     for name, text in files.items():
         (good / name).write_text(text)
-    rep = verify_c_dir(cfg, good, arm="off", long_n=0, scale=0.3, golden=False, coverage=False, build_root=BUILD,
-                       only=("step_up", "saturation", "delays_max", "faults"))
+    rep = verify_c_dir(cfg, good, VerifyOptions(arm="off", long_n=0, scale=0.3, golden=False, coverage=False,
+                                                build_root=BUILD,
+                                                only=("step_up", "saturation", "delays_max", "faults")))
     assert rep.ok, summary_table(rep)
     (vr,) = rep.variants
     assert (vr.variant.method, vr.variant.numeric_type) == (method, nt)
@@ -348,15 +349,15 @@ def test_the_closed_loop_bounds_hold_with_a_t_filter(tmp_path, paper_t):
     """ARX plant, constant delays: the ℓ1 bounds (P = AΔR + q^(−1−d)BS = T·P_c) hold, C32/C64 and C64/design."""
     from codegen.emit.build import render_files
     from verify.report import summary_table
-    from verify.suite import verify_c_dir
+    from verify.suite import VerifyOptions, verify_c_dir
 
     need_tool()
     d = tmp_path / "c"
     d.mkdir()
     for name, text in render_files(paper_t, analyse=False).items():
         (d / name).write_text(text)
-    rep = verify_c_dir(paper_t, d, arm="off", long_n=0, golden=False, coverage=False, build_root=BUILD,
-                       only=("delays_zero", "delays_max"))
+    rep = verify_c_dir(paper_t, d, VerifyOptions(arm="off", long_n=0, golden=False, coverage=False, build_root=BUILD,
+                                                 only=("delays_zero", "delays_max")))
     assert rep.ok, summary_table(rep)
     for s in rep.variants[0].scenarios:
         c32_c64, c64_design = s.closed_loops

@@ -28,7 +28,7 @@ def cmd_verify(args) -> int:
 
     check_output(args.out, folder=True)
     from verify.report import report_files, summary_table
-    from verify.suite import verify_c_dir
+    from verify.suite import VerifyOptions, verify_c_dir
 
     from codegen.base.files import write_files_atomic
 
@@ -37,8 +37,9 @@ def cmd_verify(args) -> int:
     targets = None if args.target is None else tuple(t.strip() for t in args.target.split(",") if t.strip())
     if targets == ():
         raise CodegenError(f"--target: names no target (got {args.target!r})")
-    rep = verify_c_dir(cfg, args.c_dir, arm=args.arm, long_n=args.long, update_golden=args.update_golden,
-                       targets=targets, static=args.static == "on", traces=args.mdf, batch=args.batch)
+    options = VerifyOptions(arm=args.arm, long_n=args.long, update_golden=args.update_golden, targets=targets,
+                            static=args.static == "on", traces=args.mdf, batch=args.batch)
+    rep = verify_c_dir(cfg, args.c_dir, options)
     if args.static == "off":
         rep.notes.append("static rules and proof not run (--static off)")
     sys.stdout.write(summary_table(rep))

@@ -55,7 +55,7 @@ from verify.binding.twin import (
     make_twin,
 )
 
-__all__ = ["ARM_MODES", "Timeout", "ScenarioResult", "VariantResult", "VerifyReport", "verify_c_dir"]
+__all__ = ["ARM_MODES", "Timeout", "ScenarioResult", "VariantResult", "VerifyOptions", "VerifyReport", "verify_c_dir"]
 
 ARM_MODES = ("auto", "require", "off")
 BATCH_MAX = 100_000  # --batch: instances per scenario (codegen.base.limits "verify --batch")
@@ -218,13 +218,97 @@ def _sil_as_loop(run, sc: Scenario, u_scale: float = 1.0) -> LoopRun:
                    np.asarray(run.outputs["row"], dtype=np.int64), run.states, run.init_state)
 
 
-def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: int = LONG_RUN,
-                 scale: float = 1.0, only: tuple[str, ...] | None = None, regression: bool = True,
-                 golden: bool = True, update_golden: bool = False, golden_dir: Path | str = GOLDEN_DIR,
-                 coverage: bool = True, targets: tuple[str, ...] | None = None,
-                 build_root: Path | str = DEFAULT_BUILD_ROOT,
-                 timeout: Timeout | None = None, static: bool = False, traces: bool = False,
-                 batch: int = 0,
+@dataclass(frozen=True)
+class VerifyOptions:
+    """What :func:`verify_c_dir` checks, and how (the options of ``codegen verify``).
+
+    Attributes
+    ----------
+    arm : {"auto", "require", "off"}
+        Replay each scenario's vectors on ARM under qemu-user: when the
+        tools are installed, always (missing tools are an error), never.
+    long_n : int
+        Samples of the long run (0: none).
+    scale, only
+        Shorten the scenarios / keep only some (tests).
+    regression, golden : bool
+        Run the design regression / the golden-vector replay.
+    update_golden : bool
+        Write the golden vectors of every fully bit-exact variant into
+        ``golden_dir`` (they are then compared as well).
+    golden_dir : path
+        Folder of the golden vectors.
+    coverage : bool
+        Run the directed vectors and measure table, coefficient and path
+        coverage (:mod:`verify.coverage.tables`); below 100 % fails.
+    targets : tuple of str, optional
+        Where the C runs besides the host: ``armv7`` (qemu-user) and the
+        Cortex-M machines of :data:`verify.targets.pil.DEFAULT_TARGETS`; None: all.
+        ``arm`` still says whether missing tools skip (``auto``) or fail.
+    build_root : path
+        Cache folder of the cffi builds.
+    timeout : Timeout, optional
+        Time allowed to each phase of the host checks (a scenario, a vector,
+        ...) before the C is taken to hang (default
+        :data:`verify.binding.isolation.DEFAULT_TIMEOUT`: 60 s + 2 ms per sample).
+    static : bool
+        Also run the static rules and the proof on the folder
+        (:mod:`verify.static.assurance`; ``codegen verify`` does unless
+        ``--static off``); a finding not in the deviation record, a property
+        not proved or a tool that cannot run fails.
+    traces : bool
+        Keep every bit-exact SIL run in ``VariantResult.traces`` (for ``--mdf``).
+    batch : int
+        Also run every scenario over ``batch`` network seeds at once, M instances of the C per call
+        against the array twin (:mod:`verify.sil.batched`; float variants); 0: not run.
+
+    Raises
+    ------
+    VerifyError
+        On an unknown ``arm`` mode, a negative ``long_n`` or a ``batch`` outside 0..:data:`BATCH_MAX`.
+    """
+
+    arm: str = "auto"
+    long_n: int = LONG_RUN
+    scale: float = 1.0
+    only: tuple[str, ...] | None = None
+    regression: bool = True
+    golden: bool = True
+    update_golden: bool = False
+    golden_dir: Path | str = GOLDEN_DIR
+    coverage: bool = True
+    targets: tuple[str, ...] | None = None
+    build_root: Path | str = DEFAULT_BUILD_ROOT
+    timeout: Timeout | None = None
+    static: bool = False
+    traces: bool = False
+    batch: int = 0
+
+    def __post_init__(self) -> None:
+        if self.arm not in ARM_MODES:
+            raise VerifyError(f"--arm must be one of {', '.join(ARM_MODES)} (got {self.arm!r})")
+        if self.long_n < 0:
+            raise VerifyError(f"--long must be >= 0 samples (got {self.long_n})")
+        if not 0 <= self.batch <= BATCH_MAX:
+            raise VerifyError(f"--batch must be in 0..{BATCH_MAX} instances (got {self.batch})")
+
+
+@dataclass(frozen=True)
+class _Run:
+    """One verification: the inputs every variant's checks share."""
+
+    cfg: Config
+    c_dir: Path
+    options: VerifyOptions
+    build_root: Path            # resolved
+    scenarios: list
+    prefixes: tuple[str, ...]
+    arm_on: bool
+    pil_targets: tuple[str, ...]
+    progress: Callable[[str], None] | None
+
+
+def verify_c_dir(cfg: Config, c_dir: Path | str, options: VerifyOptions = VerifyOptions(), *,
                  progress: Callable[[str], None] | None = None) -> VerifyReport:
     """Verify the generated C in ``c_dir`` against the design of ``cfg``.
 
@@ -236,41 +320,8 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
     c_dir : path
         Folder of generated C (one or several variants, as ``codegen build
         [--all]`` writes them).
-    arm : {"auto", "require", "off"}
-        Replay each scenario's vectors on ARM under qemu-user: when the
-        tools are installed, always (missing tools are an error), never.
-    long_n : int
-        Samples of the long run (0: none).
-    scale, only
-        Shorten the scenarios / keep only some (tests).
-    regression, golden : bool
-        Run the design regression / the golden-vector replay.
-    targets : tuple of str, optional
-        Where the C runs besides the host: ``armv7`` (qemu-user) and the
-        Cortex-M machines of :data:`verify.targets.pil.DEFAULT_TARGETS`; None: all.
-        ``arm`` still says whether missing tools skip (``auto``) or fail.
-    coverage : bool
-        Run the directed vectors and measure table, coefficient and path
-        coverage (:mod:`verify.coverage.tables`); below 100 % fails.
-    update_golden : bool
-        Write the golden vectors of every fully bit-exact variant into
-        ``golden_dir`` (they are then compared as well).
-    build_root : path
-        Cache folder of the cffi builds.
-    timeout : Timeout, optional
-        Time allowed to each phase of the host checks (a scenario, a vector,
-        ...) before the C is taken to hang (default
-        :data:`verify.binding.isolation.DEFAULT_TIMEOUT`: 60 s + 2 ms per sample).
-    traces : bool
-        Keep every bit-exact SIL run in ``VariantResult.traces`` (for ``--mdf``).
-    batch : int
-        Also run every scenario over ``batch`` network seeds at once, M instances of the C per call
-        against the array twin (:mod:`verify.sil.batched`; float variants); 0: not run.
-    static : bool
-        Also run the static rules and the proof on the folder
-        (:mod:`verify.static.assurance`; ``codegen verify`` does unless
-        ``--static off``); a finding not in the deviation record, a property
-        not proved or a tool that cannot run fails.
+    options : VerifyOptions
+        What is checked, and how (default: everything but the static checks).
     progress : callable, optional
         Called with a short line per scenario.
 
@@ -284,21 +335,38 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
     ------
     VerifyError
         Bad input: no folder or no generated C in it, C that does not
-        compile, missing ARM tools with ``arm="require"``.
+        compile, an unknown target, missing ARM tools with ``arm="require"``.
     verify.binding.isolation.IsolationError
         The child process could not start (e.g. an unguarded main script).
     """
-    if arm not in ARM_MODES:
-        raise VerifyError(f"--arm must be one of {', '.join(ARM_MODES)} (got {arm!r})")
-    if long_n < 0:
-        raise VerifyError(f"--long must be >= 0 samples (got {long_n})")
-    if not 0 <= batch <= BATCH_MAX:
-        raise VerifyError(f"--batch must be in 0..{BATCH_MAX} instances (got {batch})")
     t_start = time.perf_counter()
     c_dir = Path(c_dir)
-    build_root = Path(build_root).resolve()
-    golden_dir = Path(golden_dir)
     variants = detect_variants(c_dir, cfg)
+    pil_targets, chosen = _chosen_targets(options.targets)
+    arm_on, arm_text = _arm_tools(options.arm if "armv7" in chosen else "off")
+    plant_kind = "arx" if cfg.model.source == "paper" else "physical"  # verify.sil.loop.make_plant's choice
+    run = _Run(cfg, c_dir, options, Path(options.build_root).resolve(),
+               default_scenarios(cfg, long_n=options.long_n, only=options.only, scale=options.scale),
+               tuple(v.prefix for v in variants), arm_on, pil_targets, progress)
+    notes: list[str] = []
+    results: list[VariantResult] = []
+    for v in variants:
+        vr = VariantResult(v, interface_problems(v, cfg))
+        results.append(vr)
+        notes.extend(f"{v.prefix}: {n}" for n in v.notes)
+        if not vr.problems:
+            _verify_variant(run, vr)
+    assurance = None
+    if options.static:
+        from verify.static.assurance import assure
+
+        assurance = assure(c_dir, [vr.variant for vr in results], progress=progress)
+    return VerifyReport(str(cfg.source), str(c_dir), plant_kind, results, arm_text,
+                        time.perf_counter() - t_start, notes, assurance)
+
+
+def _chosen_targets(targets: tuple[str, ...] | None) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(the Cortex-M PIL targets to run, every target chosen); None: all of them."""
     from verify.targets.pil import DEFAULT_TARGETS as _PIL_TARGETS
 
     chosen = tuple(targets) if targets is not None else ("armv7",) + tuple(_PIL_TARGETS)
@@ -306,79 +374,80 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, *, arm: str = "auto", long_n: i
     if unknown:
         raise VerifyError(f"--target: unknown target(s) {', '.join(unknown)} (known: host, armv7, "
                           f"{', '.join(_PIL_TARGETS)})")
-    pil_targets = tuple(t for t in _PIL_TARGETS if t in chosen)
-    arm_on, arm_text = _arm_tools(arm if "armv7" in chosen else "off")
-    plant_kind = "arx" if cfg.model.source == "paper" else "physical"  # verify.sil.loop.make_plant's choice
-    scenarios = default_scenarios(cfg, long_n=long_n, only=only, scale=scale)
-    prefixes = tuple(v.prefix for v in variants)
-    u0, y0 = cfg.model.u0, cfg.model.y0
-    notes: list[str] = []
-    results: list[VariantResult] = []
-    for v in variants:
-        vr = VariantResult(v, interface_problems(v, cfg))
-        results.append(vr)
-        notes.extend(f"{v.prefix}: {n}" for n in v.notes)
-        if vr.problems:
-            continue
-        arm_bin = None
-        arm_fail = ""
-        if arm_on:
-            from verify.targets import arm as armmod
+    return tuple(t for t in _PIL_TARGETS if t in chosen), chosen
 
-            try:
-                arm_bin = armmod.cross_build(c_dir, v.prefix, v.numeric_type, build_root.parent / "arm")
-            except (CBuildError, ValueError) as exc:
-                arm_fail = f"cross build failed: {_one_line(exc)}"
-        path = golden_path(cfg.source, v.prefix, golden_dir, v.numeric_type)
-        task = _HostTask(cfg, c_dir.resolve(), prefixes, build_root, v, scenarios, regression, coverage,
-                         path if golden and path.is_file() else None, golden and update_golden,
-                         batch, long_n, only, scale)
-        out = run_isolated(_host_checks, task, timeout=timeout)
-        runs, new_golden = _take_host_checks(vr, out, scenarios)
-        if traces:
-            vr.traces = runs
-        reset_args = _reset_args(cfg, v) if arm_on else (u0, y0)
-        for res in vr.scenarios:
-            run = runs.get(res.scenario)
-            if run is not None and arm_on:
-                res.arm, res.arm_ok = _arm_check(arm_bin, arm_fail, run, v, *reset_args)
-            if progress:
-                if run is not None:
-                    progress(f"{v.prefix} {res.scenario}: {run.n} samples, bit-exact, {res.checked_on}")
-                elif res.mismatch is not None:
-                    progress(f"{v.prefix} {res.scenario}: MISMATCH at sample {res.mismatch.sample}")
-        if progress and vr.fault is not None:
-            progress(f"{v.prefix}: FAULT: {vr.fault.message()}")
-        if golden:
-            old = vr.golden
-            vr.golden = None
-            full = vr.fault is None and all(s.bit_exact for s in vr.scenarios)
-            if update_golden:
-                if full and vr.ok and new_golden is not None:
-                    from codegen.base.files import write_text_atomic
 
-                    text, result = new_golden
-                    write_text_atomic(path, text)
-                    vr.golden_written = str(path)
-                    old = dataclasses.replace(result, path=str(path))
-                else:
-                    vr.golden_note = "not updated: the variant failed a check"
-            if old is not None:
-                vr.golden = old
-            elif not vr.golden_note and vr.fault is None:
-                vr.golden_note = f"no golden vectors ({path.name}); write them with codegen verify --update-golden"
-        vr.cortex_m4, vr.cortex_m4_note = _cortex_m4(c_dir, v, arm)
-        vr.objects, vr.objects_notes = _object_rules(c_dir, v, arm)
-        vr.pil, vr.pil_note = _pil(c_dir, v, cfg, runs, arm if pil_targets else "off", pil_targets)
-        if coverage and vr.fault is None and vr.coverage is not None:
-            vr.structural, vr.structural_note = _structural(c_dir, v, cfg, runs, vr.directed_seqs, build_root, arm)
-    assurance = None
-    if static:
-        from verify.static.assurance import assure
+def _verify_variant(run: _Run, vr: VariantResult) -> None:
+    """Every check of one variant whose interface is the design's, into ``vr``."""
+    v, o, c_dir, cfg = vr.variant, run.options, run.c_dir, run.cfg
+    arm_bin, arm_fail = _cross_build(run, v)
+    path = golden_path(cfg.source, v.prefix, Path(o.golden_dir), v.numeric_type)
+    task = _HostTask(cfg, c_dir.resolve(), run.prefixes, run.build_root, v, run.scenarios, o.regression,
+                     o.coverage, path if o.golden and path.is_file() else None, o.golden and o.update_golden,
+                     o.batch, o.long_n, o.only, o.scale)
+    out = run_isolated(_host_checks, task, timeout=o.timeout)
+    runs, new_golden = _take_host_checks(vr, out, run.scenarios)
+    if o.traces:
+        vr.traces = runs
+    _replay_on_arm(run, vr, runs, arm_bin, arm_fail)
+    if o.golden:
+        _settle_golden(vr, path, new_golden, o.update_golden)
+    vr.cortex_m4, vr.cortex_m4_note = _cortex_m4(c_dir, v, o.arm)
+    vr.objects, vr.objects_notes = _object_rules(c_dir, v, o.arm)
+    vr.pil, vr.pil_note = _pil(c_dir, v, cfg, runs, o.arm if run.pil_targets else "off", run.pil_targets)
+    if o.coverage and vr.fault is None and vr.coverage is not None:
+        vr.structural, vr.structural_note = _structural(c_dir, v, cfg, runs, vr.directed_seqs, run.build_root,
+                                                        o.arm)
 
-        assurance = assure(c_dir, [vr.variant for vr in results], progress=progress)
-    return VerifyReport(str(cfg.source), str(c_dir), plant_kind, results, arm_text,
-                        time.perf_counter() - t_start, notes, assurance)
+
+def _cross_build(run: _Run, v: CVariant) -> tuple[Path | None, str]:
+    """(the ARM runner of the variant, or None; why it is missing when the build failed)."""
+    if not run.arm_on:
+        return None, ""
+    from verify.targets import arm as armmod
+
+    try:
+        return armmod.cross_build(run.c_dir, v.prefix, v.numeric_type, run.build_root.parent / "arm"), ""
+    except (CBuildError, ValueError) as exc:
+        return None, f"cross build failed: {_one_line(exc)}"
+
+
+def _replay_on_arm(run: _Run, vr: VariantResult, runs: dict, arm_bin, arm_fail: str) -> None:
+    """Each bit-exact scenario's vectors on ARM (when on), and the progress lines."""
+    v, progress = vr.variant, run.progress
+    reset_args = _reset_args(run.cfg, v) if run.arm_on else (run.cfg.model.u0, run.cfg.model.y0)
+    for res in vr.scenarios:
+        sil = runs.get(res.scenario)
+        if sil is not None and run.arm_on:
+            res.arm, res.arm_ok = _arm_check(arm_bin, arm_fail, sil, v, *reset_args)
+        if progress:
+            if sil is not None:
+                progress(f"{v.prefix} {res.scenario}: {sil.n} samples, bit-exact, {res.checked_on}")
+            elif res.mismatch is not None:
+                progress(f"{v.prefix} {res.scenario}: MISMATCH at sample {res.mismatch.sample}")
+    if progress and vr.fault is not None:
+        progress(f"{v.prefix}: FAULT: {vr.fault.message()}")
+
+
+def _settle_golden(vr: VariantResult, path: Path, new_golden, update: bool) -> None:
+    """The golden result of the variant: the replay's, or the vectors just written; else why there is none."""
+    old = vr.golden
+    vr.golden = None
+    full = vr.fault is None and all(s.bit_exact for s in vr.scenarios)
+    if update:
+        if full and vr.ok and new_golden is not None:
+            from codegen.base.files import write_text_atomic
+
+            text, result = new_golden
+            write_text_atomic(path, text)
+            vr.golden_written = str(path)
+            old = dataclasses.replace(result, path=str(path))
+        else:
+            vr.golden_note = "not updated: the variant failed a check"
+    if old is not None:
+        vr.golden = old
+    elif not vr.golden_note and vr.fault is None:
+        vr.golden_note = f"no golden vectors ({path.name}); write them with codegen verify --update-golden"
 
 
 # --- the host checks, in the child process (verify.binding.isolation) ----------------------------------

@@ -90,7 +90,7 @@ class Timeout:
         return f"{self.base:g} s + {self.per_sample * 1e3:g} ms × {samples} samples"
 
 
-DEFAULT_TIMEOUT = Timeout()  # what ``codegen verify`` uses (``verify_c_dir(timeout=...)`` overrides it)
+DEFAULT_TIMEOUT = Timeout()  # what ``codegen verify`` uses (``VerifyOptions(timeout=...)`` overrides it)
 
 
 @dataclass(frozen=True)

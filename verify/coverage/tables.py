@@ -171,7 +171,7 @@ def table_coverage(table: RstTable, numeric_type: str, u_min: float, u_max: floa
     integers (``u_min``, ``u_max`` are then ignored: the table's counts).
     """
     if fixed is not None:
-        fmt, qt = fixed.formats, fixed.table
+        qt = fixed.table
         real = object
         lo, hi = qt.u_min, qt.u_max
     else:

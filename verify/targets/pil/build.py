@@ -228,7 +228,8 @@ def build_pil(c_dir: Path | str, prefix: str, target: Target | str, real: str | 
     cc = find_tool(BARE_CC)
     nm, objdump, size = find_tool(BARE_NM), find_tool(BARE_OBJDUMP), find_tool(BARE_SIZE)
     flags = (*target.cpu_flags, *PIL_OPT_FLAGS, *SPECS, *STRICT_FLAGS, *extra_flags)
-    defines = (f"-DGPC_PREFIX={prefix}", f'-DGPC_HEADER="{prefix}.h"', f"-DGPC_REAL_SIZE={header_value_size(c_dir, prefix)}",
+    defines = (f"-DGPC_PREFIX={prefix}", f'-DGPC_HEADER="{prefix}.h"',
+               f"-DGPC_REAL_SIZE={header_value_size(c_dir, prefix)}",
                f"-DGPC_BUFFERED={int(header_is_buffered(c_dir, prefix))}")
     compiler = tool_id(cc)
     key = {
