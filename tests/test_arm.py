@@ -208,7 +208,7 @@ def test_one_ulp_change_of_a_coefficient_is_caught(gen, work, tmp_path, twin_out
 def test_fused_multiply_add_build_changes_the_bits(gen, work, twin_out, vectors, numeric_type):
     """-mfpu=neon-vfpv4 -ffp-contract=fast: gcc fuses acc - s*y into vfms, so u differs from the twin.
 
-    This is why -ffp-contract=off is part of the contract (README).
+    This is why -ffp-contract=off is part of the contract (docs/controller-step.md, Compiler requirements).
     """
     got = _arm_run(gen[numeric_type], numeric_type, work, vectors, fpu_flags=FMA_FPU, extra_flags=FMA_EXTRA)
     msg = arm.first_mismatch(got, twin_out[numeric_type], vectors, names=("ARM FMA", "twin"))

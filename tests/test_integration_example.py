@@ -1,4 +1,4 @@
-"""The README's worked ECU-integration example, run as written in a scratch copy of the project."""
+"""The worked ECU-integration example of docs/guide.md, run as written in a scratch copy of the project."""
 
 from __future__ import annotations
 
@@ -14,9 +14,9 @@ MARK = "<!-- worked example: run by tests/test_integration_example.py -->"
 
 
 def _commands() -> list[str]:
-    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    text = (ROOT / "docs/guide.md").read_text(encoding="utf-8")
     block = re.search(re.escape(MARK) + r"\n```sh\n(.*?)```", text, re.S)
-    assert block, "the worked example is missing from the README"
+    assert block, "the worked example is missing from docs/guide.md"
     return [line for line in block.group(1).splitlines() if line.strip()]
 
 

@@ -1,8 +1,8 @@
 """The shipped tuned design (configs/dq250_identified.toml) on the physical simulator: it must keep beating PI and Smith.
 
 A smaller validation than `codegen compare` (few seeds, the ±20 % corners of
-two parameters), run on every change, so a change that loses the result the
-README reports fails here.
+two parameters), run on every change, so a change that loses the result
+docs/results.md reports fails here.
 """
 
 from __future__ import annotations
