@@ -14,7 +14,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 from _timing import best_of  # noqa: E402  (bench/ is on sys.path when run as a script)
 
-from codegen.design import gpc
+from codegen.design import gpc  # noqa: E402
+from codegen.design.margins import margins_reference, stability_margins  # noqa: E402
 from codegen.base.config import GpcSpec, ModelSpec  # noqa: E402
 
 __all__ = ["main"]
@@ -71,10 +72,10 @@ def main() -> None:
             return np.roots(P[:P.size - n0])
 
         def margins(row=row):
-            return gpc._margins(Aa, Ba, row.d, row.R, row.S)
+            return stability_margins(Aa, Ba, row.d, row.R, row.S)
 
         def old_margins(row=row):
-            return gpc._margins_reference(gpc.loop_transfer(A, B, row.d, row.R, row.S, T_S), T_S)
+            return margins_reference(gpc.loop_transfer(A, B, row.d, row.R, row.S, T_S), T_S)
 
         tp = best_of(poles, 3)
         tm = best_of(margins, 5)

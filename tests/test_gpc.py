@@ -351,10 +351,10 @@ def test_margins_match_the_python_control_reference(A, B, d, hc, hi_a, hp_a, lam
     held to 1e-7 of an independent exact computation, and never further
     from it than the reference (beyond the ~1e-11 rounding of L itself).
     """
-    from codegen.design.gpc import _margins_reference, loop_transfer
+    from codegen.design.margins import loop_transfer, margins_reference
     row = design_delay(A, B, d, hc, hi_a, hp_a, lam, T_s=T_S)
     new = (row.gain_margin, row.phase_margin_deg)
-    ref = _margins_reference(loop_transfer(A, B, d, row.R, row.S, T_S), T_S)
+    ref = margins_reference(loop_transfer(A, B, d, row.R, row.S, T_S), T_S)
     exact = _margins_exact(np.asarray(A, float), np.asarray(B, float), d,
                            np.asarray(row.R), np.asarray(row.S))
     for n, r, e in zip(new, ref, exact):
@@ -365,12 +365,12 @@ def test_margins_match_the_python_control_reference(A, B, d, hc, hi_a, hp_a, lam
 
 
 def test_phase_margin_is_inf_without_gain_crossing():
-    from codegen.design.gpc import _margins, _margins_reference, loop_transfer
+    from codegen.design.margins import loop_transfer, margins_reference, stability_margins
     # L = 10 z⁻² / (1 − z⁻¹): |L| >= 5 everywhere, phase −90° − 1.5·ωT crosses
     # −180° once, at ωT = π/3, where |L| = 10.
     A, B, R, S = np.array([1.0]), np.array([0.0, 1.0]), [1.0], [10.0]
-    gm, pm = _margins(A, B, 0, R, S)
-    gm_ref, pm_ref = _margins_reference(loop_transfer(A, B, 0, R, S, T_S), T_S)
+    gm, pm = stability_margins(A, B, 0, R, S)
+    gm_ref, pm_ref = margins_reference(loop_transfer(A, B, 0, R, S, T_S), T_S)
     assert pm == pm_ref == np.inf
     assert gm == pytest.approx(0.1, rel=1e-12)
     assert gm == pytest.approx(gm_ref, rel=1e-6)

@@ -21,6 +21,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from codegen.design import gpc
+from codegen.design.arx_model import checked_model
+from codegen.design.margins import margins_reference
 from codegen.base.config import GpcSpec, load_config
 from codegen.design.design_json import build_design, design_to_dict, design_to_json
 from codegen.design.gpc import (
@@ -204,7 +206,7 @@ def test_default_t_filter_is_the_t_free_design_bit_for_bit(case, alpha):
 @pytest.mark.parametrize("alpha", [0.0, 0.6])
 def test_general_path_at_t_equal_1_agrees_with_the_fast_path(case, alpha):
     A, B, hc, hi_a, hp_a, lam = CASES[case]
-    A_, B_ = gpc._model(A, B)
+    A_, B_ = checked_model(A, B)
     sh = gpc._shared(A_, B_, hc, hi_a, hp_a, lam, 12)
     slow = gpc._designs_filtered(A_, B_, np.array([1.0]), sh, 0, 12, hc, hi_a, hp_a, lam, alpha,
                                  T_S, False, True)
@@ -459,7 +461,7 @@ def test_margins_with_t_filter_match_the_python_control_reference(d):
     A, B = PAPER[:2]
     for T in (T_1, T_MIX):
         row = design("paper", d, T)
-        ref = gpc._margins_reference(gpc.loop_transfer(A, B, d, row.R, row.S, T_S), T_S)
+        ref = margins_reference(gpc.loop_transfer(A, B, d, row.R, row.S, T_S), T_S)
         assert row.gain_margin == pytest.approx(ref[0], rel=2e-4)
         assert row.phase_margin_deg == pytest.approx(ref[1], rel=2e-4)
 
