@@ -257,7 +257,7 @@ def cmd_compare(args) -> int:
 def cmd_can_bound(args) -> int:
     import tomllib
 
-    from codegen.base.canspec import default_can_spec, parse_can_table
+    from codegen.base.can_table import default_can_spec, parse_can_table
     from codegen.network.can_bounds import delay_bounds, format_bounds
     from codegen.base.inputs import read_text_strict
     from codegen.base.limits import limit

@@ -11,16 +11,8 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from codegen.network import can_bounds as can
-from codegen.base.canspec import (
-    CanError,
-    CanMessage,
-    CanSpec,
-    default_can_spec,
-    frame_bits,
-    load_dbc,
-    parse_can_table,
-    transmission_time,
-)
+from codegen.base.canspec import CanError, CanMessage, CanSpec, frame_bits, transmission_time
+from codegen.base.can_table import default_can_spec, load_dbc, parse_can_table
 from codegen.network.can_bounds import (
     delay_bounds,
     format_bounds,

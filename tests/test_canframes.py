@@ -17,7 +17,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from codegen.base.canspec import default_can_spec, load_dbc, parse_can_table
+from codegen.base.can_table import default_can_spec, load_dbc, parse_can_table
 from codegen.network.can_bounds import delay_bounds
 from codegen.network.can_frames import (
     CanFramesError,

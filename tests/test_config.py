@@ -35,6 +35,19 @@ def test_round_trip_through_toml():
     assert again == cfg
 
 
+def test_the_parsed_can_table_is_kept_but_changes_neither_equality_repr_nor_toml():
+    from codegen.base.can_table import parse_can_table
+    from codegen.network.can_frames import can_spec_of_config
+
+    can = {"messages": [{"name": "SEN", "id": 0x100, "dlc": 2, "period": 0.001, "role": "sensor"},
+                        {"name": "ACT", "id": 0x110, "dlc": 2, "period": 0.001, "role": "actuator"}]}
+    plain = parse_config(design_doc())
+    cfg = parse_config(design_doc(can=can))
+    assert plain.can is None and cfg.can == parse_can_table(can, "<config>")
+    assert can_spec_of_config(cfg) is cfg.can and can_spec_of_config(plain).sensor != "SEN"
+    assert cfg == plain and repr(cfg) == repr(plain) and config_to_toml(cfg) == config_to_toml(plain)
+
+
 def test_omega_warnings_name_omega_1_and_omega_3():
     cfg = load_config(ROOT / "configs/dq250.toml")
     warnings = cfg.plant.omega_warnings()

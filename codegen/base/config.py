@@ -539,7 +539,8 @@ def parse_config(data: dict, source: str = "<config>") -> Config:
             raise _fail(where, "network.sc_delay", f"the buffered method's automatic d_b = {sc_hi} (the "
                         f"sensor delay bound) exceeds 1000 samples; set gpc.buffer_delay")
     if "can" in data:
-        from codegen.base.canspec import CanError, parse_can_table
+        from codegen.base.canspec import CanError
+        from codegen.base.can_table import parse_can_table
 
         try:
             cfg = dataclasses.replace(cfg, can=parse_can_table(data["can"], where, base_dir=base))

@@ -13,7 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from codegen.base.canspec import CanError, CanSpec, default_can_spec, load_dbc
+from codegen.base.canspec import CanError, CanSpec
+from codegen.base.can_table import default_can_spec, load_dbc
 from codegen.base.config import Config, load_config
 
 __all__ = [
@@ -335,7 +336,7 @@ def load_loop_frames(dbc: str | Path = DEFAULT_DBC, spec: CanSpec | None = None,
     Parameters
     ----------
     dbc : str or Path
-        The DBC file (UTF-8; loaded with :func:`codegen.base.canspec.load_dbc` first).
+        The DBC file (UTF-8; loaded with :func:`codegen.base.can_table.load_dbc` first).
     spec : CanSpec or None
         The message set the delay analysis uses (default: the default one):
         its ``sensor`` and ``actuator`` messages must be in the DBC with the
