@@ -389,6 +389,18 @@ def _parser() -> argparse.ArgumentParser:
                    help="folder of the new project (default: the current folder); nothing in it is replaced")
     p.set_defaults(func=cmd_init)
 
+    _add_design_commands(add)
+    _add_study_commands(add)
+    _add_code_commands(add)
+
+    # Commands of other installed packages (the verifier's `verify`): the library never imports them.
+    for entry in sorted(entry_points(group=COMMAND_GROUP), key=lambda e: e.name):
+        entry.load()(add)
+    return parser
+
+
+def _add_design_commands(add) -> None:
+    """design, simulate, identify: the model and the design."""
     p = add("design", cmd_design, "design the GPC for every delay and write design.json")
     p.add_argument("--out", type=Path, default=Path("design.json"), help="output file (default: design.json)")
 
@@ -404,6 +416,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="config to write (default: compare.identified_config of --config, relative to its "
                         "folder, else <config>_identified.toml beside it)")
 
+
+def _add_study_commands(add) -> None:
+    """compare, campaign, tune: the closed loops on the simulator."""
     p = add("compare", cmd_compare, "compare the controllers in closed loop over the network (Figs 6-8)")
     p.add_argument("--runs", default=None, help="Monte Carlo runs (network seeds); default: compare.runs")
     p.add_argument("--out", type=Path, default=Path("compare_out"), help="output folder (default: compare_out)")
@@ -439,6 +454,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None,
                    help="tuned config to write (default: the identified config itself)")
 
+
+def _add_code_commands(add) -> None:
+    """can-bound, can-c, build, a2l: the network analysis and the generated files."""
     add("can-bound", cmd_can_bound, "print the CAN delay bounds (eq. 12 and RTA) and the d_M they imply")
 
     p = add("can-c", cmd_can_c, "generate the pack/unpack C of the loop's CAN frames from the DBC (cantools)")
@@ -471,11 +489,6 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--outputs", default=None, metavar="PATH",
                    help="C path of the step's outputs, e.g. task.last; '' leaves them out (default: as --instance "
                         "for <prefix>_out_t, else task.last)")
-
-    # Commands of other installed packages (the verifier's `verify`): the library never imports them.
-    for entry in sorted(entry_points(group=COMMAND_GROUP), key=lambda e: e.name):
-        entry.load()(add)
-    return parser
 
 
 def main(argv: list[str] | None = None) -> int:
