@@ -73,7 +73,7 @@ def _one_step_states(md1: MethodDesign, nt: str, rng, scale_y: float, scale_du: 
     table = md1.table
     twin = GpcController(table, u_min=0.0, u_max=12.0, scheduled=False, dtype=real)
     twin.reset(0.0, 0.0)
-    c = twin._cast
+    c = twin.cast
     twin.yh = [c(v) for v in rng.normal(0.0, scale_y, table.n_y)]
     twin.duh = [c(v) for v in rng.normal(0.0, scale_du, table.n_du)]
     twin.u_prev = c(rng.uniform(0.0, 12.0))

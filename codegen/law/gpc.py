@@ -20,6 +20,7 @@ from codegen.design.rst_table import RstTable, round_half_up_ratio
 __all__ = [
     "gpc_controller",
     "STATUS_SATURATED",
+    "RstLawState",
     "STATUS_MEASUREMENT_MISSING",
     "STATUS_DELAY_CLAMPED",
     "STATUS_NONFINITE_INPUT",
@@ -132,7 +133,73 @@ def delay_input(ctrl, y, tau: int, new: bool, accepted: bool, status: int):
     return y, status
 
 
-class GpcController:
+class RstLawState:
+    """The state of an incremental RST law and the parts of its step that every number type shares.
+
+    Both forms of the law (:class:`GpcController` in floating point,
+    :class:`codegen.law.gpc_fixed.FixedGpcController` on counts) keep the C
+    instance's fields under the same names and take their reset and their
+    commit (step 7) from here; a form supplies ``cast`` (its number type),
+    ``accepts_reset`` (which (u0, y0) it takes as given), the limits, the
+    operating point, the window and the buffer.
+    """
+
+    def reset(self, u0=None, y0=None) -> None:
+        """Start at rest: u(k-1) = u0, y history y0, Δu history 0, empty delay window.
+
+        As the C's ``reset`` (``init`` is ``reset(tables.u0, tables.y0)``):
+        omitted arguments are the operating point; if the form does not
+        accept (u0, y0) (a non-finite value, a y0 outside the fixed-point
+        range) both are replaced by the operating point (a NaN would
+        otherwise stay in the histories for n_y + n_du steps); then u0 is
+        clamped to [u_min, u_max] (it is the voltage applied before the first
+        step). Either sets RESET_FALLBACK in ``status``.
+        """
+        c = self.cast
+        u = self.u0 if u0 is None else c(u0)
+        y = self.y0 if y0 is None else c(y0)
+        status = 0
+        if not self.accepts_reset(u, y):
+            u, y = self.u0, self.y0
+            status = STATUS_RESET_FALLBACK
+        if u > self.u_max:
+            u = self.u_max
+            status = STATUS_RESET_FALLBACK
+        if u < self.u_min:
+            u = self.u_min
+            status = STATUS_RESET_FALLBACK
+        self.u_prev = u
+        self.yh = [y] * self.n_y
+        self.duh = [c(0)] * self.n_du
+        self.r_prev = y
+        self.window.reset()
+        if self.buffer is not None:
+            self.buffer.reset()
+        self.row = 0 if not self.scheduled else len(self.d) - 1
+        self.status = status
+        self.out_status = 0  # no step yet
+
+    def commit(self, u, r, status: int, reported: int):
+        """Step 7: the applied Δu = u − u_prev into the history (anti-windup), u_prev = u; the status out."""
+        if self.n_du:
+            self.duh = [u - self.u_prev] + self.duh[:-1]
+        self.u_prev = u
+        self.r_prev = r
+        self.status = status
+        self.out_status = status | reported
+        return u
+
+    @property
+    def seen(self) -> bool:
+        """Whether a frame has arrived since the reset (the C's ``seen`` field)."""
+        return self.window.seen
+
+    @property
+    def active_delay(self) -> int:
+        return self.d[self.row]
+
+
+class GpcController(RstLawState):
     """The incremental RST law over a table of delay rows, with saturation and anti-windup.
 
     ``scheduled`` selects the row each sample from d̂ (gain scheduling);
@@ -182,7 +249,7 @@ class GpcController:
         self.dtype = np.dtype(dtype).type
         # Python floats are IEEE binary64 and much faster than numpy scalars.
         cast = float if self.dtype is np.float64 else self.dtype
-        self._cast = cast
+        self.cast = cast
         self.R = [[cast(v) for v in row] for row in table.R]
         self.S = [[cast(v) for v in row] for row in table.S]
         self.T = [cast(v) for v in table.T]
@@ -205,52 +272,23 @@ class GpcController:
 
     def set_operating_point(self, u0: float, y0: float) -> None:
         """The design's operating point (rounded to the controller's type, as the C's table)."""
-        self.u0, self.y0 = self._cast(u0), self._cast(y0)
+        self.u0, self.y0 = self.cast(u0), self.cast(y0)
 
-    def reset(self, u0: float | None = None, y0: float | None = None) -> None:
-        """Start at rest: u(k-1) = u0, y history y0, Δu history 0, empty delay window.
+    def accepts_reset(self, u, y) -> bool:
+        """A reset takes (u0, y0) as given when both are finite (else the operating point)."""
+        return self.finite(u) and self.finite(y)
 
-        As the C's ``reset`` (``init`` is ``reset(tables.u0, tables.y0)``):
-        omitted arguments are the operating point; if u0 or y0 is not finite
-        both are replaced by the operating point (a NaN would otherwise stay
-        in the histories for n_y + n_du steps); then u0 is clamped to
-        [u_min, u_max] (it is the voltage applied before the first step).
-        Either sets RESET_FALLBACK in ``status``.
-        """
-        c = self._cast
-        u = self.u0 if u0 is None else c(u0)
-        y = self.y0 if y0 is None else c(y0)
-        status = 0
-        if not (self._finite(u) and self._finite(y)):
-            u, y = self.u0, self.y0
-            status = STATUS_RESET_FALLBACK
-        if u > self.u_max:
-            u = self.u_max
-            status = STATUS_RESET_FALLBACK
-        if u < self.u_min:
-            u = self.u_min
-            status = STATUS_RESET_FALLBACK
-        self.u_prev = u
-        self.yh = [y] * self.n_y
-        self.duh = [c(0.0)] * self.n_du
-        self.r_prev = y
-        self.window.reset()
-        if self.buffer is not None:
-            self.buffer.reset()
-        self.row = 0 if not self.scheduled else len(self.d) - 1
-        self.status = status
-        self.out_status = 0  # no step yet
-
-    def _finite(self, v) -> bool:
+    def finite(self, v) -> bool:
+        """-max <= v <= max of the type: false for ±inf and NaN (the C's is_finite without libm)."""
         return -self.limit <= v <= self.limit
 
     def step(self, y: float, tau: int, new: bool, r: float) -> float:
         """One sample of the law; returns the saturated voltage (see the class docstring)."""
-        c = self._cast
+        c = self.cast
         status = 0
         reported = self.status & STATUS_RESET_FALLBACK  # a reset's fallback, reported by the first step
         y, r = c(y), c(r)
-        finite = self._finite(y) and self._finite(r)
+        finite = self.finite(y) and self.finite(r)
         if not finite:
             status |= STATUS_NONFINITE_INPUT
             y, r = self.yh[0], self.r_prev
@@ -272,22 +310,7 @@ class GpcController:
             # the products): u_min, so u and the state stay finite.
             u = self.u_min
             status |= STATUS_SATURATED
-        if self.n_du:
-            self.duh = [u - self.u_prev] + self.duh[:-1]
-        self.u_prev = u
-        self.r_prev = r
-        self.status = status
-        self.out_status = status | reported
-        return u
-
-    @property
-    def seen(self) -> bool:
-        """Whether a frame has arrived since the reset (the C's ``seen`` field)."""
-        return self.window.seen
-
-    @property
-    def active_delay(self) -> int:
-        return self.d[self.row]
+        return self.commit(u, r, status, reported)
 
 
 def gpc_controller(cfg: Config, md: MethodDesign, *, dtype=np.float64, name: str = "gpc") -> GpcController:

@@ -20,7 +20,7 @@ float law's order anyway.
 
 from __future__ import annotations
 
-from codegen.law.gpc import STATUS_RESET_FALLBACK, STATUS_SATURATED, DelayWindow, delay_input
+from codegen.law.gpc import STATUS_RESET_FALLBACK, STATUS_SATURATED, DelayWindow, RstLawState, delay_input
 from codegen.design.fixed_formats import FixedFormats, FixedTable, div_round, rescale
 from codegen.network.receiver import MeasurementBuffer
 
@@ -42,7 +42,7 @@ class FixedBuffer(MeasurementBuffer):
         return prev + div_round(y_a - prev, span, self.rounding)
 
 
-class FixedGpcController:
+class FixedGpcController(RstLawState):
     """The fixed-point law over a quantised table; attributes mirror the C instance (counts).
 
     ``step(y, tau, new, r)`` takes y and r in counts of ``fmt.y`` and
@@ -53,6 +53,7 @@ class FixedGpcController:
                  tau_source: str = "message", d_min: int | None = None, d_max: int | None = None,
                  buffer_delay: int | None = None, name: str = "gpc_fixed"):
         self.name, self.fmt, self.table = name, fmt, table
+        self.cast = int  # counts: Python integers, exact
         self.d = table.d
         self.S, self.T, self.R = [list(r) for r in table.S], list(table.T), [list(r) for r in table.R]
         self.n_y, self.n_du = len(table.S[0]), len(table.R[0])
@@ -76,30 +77,9 @@ class FixedGpcController:
     def _r_ok(self, r: int) -> bool:
         return self.fmt.r_min <= r <= self.fmt.r_max
 
-    def reset(self, u0: int | None = None, y0: int | None = None) -> None:
-        """Start at rest (as the C's reset): a y0 outside y_range takes the operating point for both; u0 is clamped."""
-        u = self.u0 if u0 is None else int(u0)
-        y = self.y0 if y0 is None else int(y0)
-        status = 0
-        if not self._y_ok(y):
-            u, y = self.u0, self.y0
-            status = STATUS_RESET_FALLBACK
-        if u > self.u_max:
-            u = self.u_max
-            status = STATUS_RESET_FALLBACK
-        if u < self.u_min:
-            u = self.u_min
-            status = STATUS_RESET_FALLBACK
-        self.u_prev = u
-        self.yh = [y] * self.n_y
-        self.duh = [0] * self.n_du
-        self.r_prev = y
-        self.window.reset()
-        if self.buffer is not None:
-            self.buffer.reset()
-        self.row = 0 if not self.scheduled else len(self.d) - 1
-        self.status = status
-        self.out_status = 0
+    def accepts_reset(self, u, y) -> bool:
+        """A reset takes (u0, y0) as given when y0 lies in y_range (u0 is clamped, as the float law's)."""
+        return self._y_ok(y)
 
     def step(self, y: int, tau: int, new: bool, r: int) -> int:
         """One sample on counts (see the module docstring); returns u in counts."""
@@ -133,17 +113,4 @@ class FixedGpcController:
             status |= STATUS_SATURATED
         else:
             u = wide
-        self.duh = [u - self.u_prev] + self.duh[:-1]
-        self.u_prev = u
-        self.r_prev = r
-        self.status = status
-        self.out_status = status | reported
-        return u
-
-    @property
-    def seen(self) -> bool:
-        return self.window.seen
-
-    @property
-    def active_delay(self) -> int:
-        return self.d[self.row]
+        return self.commit(u, r, status, reported)
