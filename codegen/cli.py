@@ -255,27 +255,10 @@ def cmd_compare(args) -> int:
 
 
 def cmd_can_bound(args) -> int:
-    import tomllib
-
-    from codegen.base.can_table import default_can_spec, parse_can_table
-    from codegen.network.can_bounds import delay_bounds, format_bounds
-    from codegen.base.inputs import read_text_strict
-    from codegen.base.limits import limit
-
     cfg = load(args)
-    data = tomllib.loads(read_text_strict(args.config, limit("config file")))
-    if "can" in data:
-        spec = parse_can_table(data["can"], str(args.config), base_dir=Path(args.config).parent)
-        print(f"message set: [can] of {args.config}")
-    else:
-        spec = default_can_spec()
-        print(f"message set: the default one ({args.config} has no [can] table)")
-    bounds = delay_bounds(spec, cfg.T)
-    print(format_bounds(bounds), end="")
-    g = cfg.gpc
-    same = "equals" if g.d_max == bounds.d_max else "differs from"
-    print(f"config: gpc.d_max = {g.d_max} (gain table d = {g.d_min}..{g.d_max}) {same} the d_M = {bounds.d_max} "
-          f"of the analysis")
+    from codegen.network.can_bounds import config_bounds_text
+
+    sys.stdout.write(config_bounds_text(cfg))
     return EXIT_OK
 
 
@@ -285,7 +268,7 @@ def cmd_can_c(args) -> int:
     cfg = load(args)
     from codegen.network.can_frames import DEFAULT_DBC, check_can_c, can_spec_of_config, load_loop_frames, write_can_c
 
-    spec = can_spec_of_config(args.config)
+    spec = can_spec_of_config(cfg)
     dbc = args.dbc or spec.dbc or DEFAULT_DBC
     load_loop_frames(dbc, spec, y_unit=cfg.model.y_unit, u_unit=cfg.model.u_unit,
                      u_range=(cfg.actuator.u_min, cfg.actuator.u_max))
@@ -301,6 +284,7 @@ def cmd_can_c(args) -> int:
     for path in write_can_c(dbc, args.out, spec):
         print(f"wrote {path}")
     return EXIT_OK
+
 
 def cmd_build(args) -> int:
     cfg = load(args)  # before the heavy imports: a bad config fails fast

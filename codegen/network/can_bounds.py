@@ -8,6 +8,8 @@ from fractions import Fraction
 from pathlib import Path
 from typing import Iterable, Sequence
 
+from codegen.base.can_table import default_can_spec
+from codegen.base.config import Config
 from codegen.base.canspec import (
     HORIZON_PERIODS,
     PAPER_BIT_RATE,
@@ -22,6 +24,7 @@ from codegen.base.canspec import (
 )
 
 __all__ = [
+    "config_bounds_text",
     "CanError",
     "CanMessage",
     "CanSpec",
@@ -577,3 +580,20 @@ def format_bounds(result: DelayBounds) -> str:
         missed = ", ".join(r.name for r in result.messages if not r.schedulable)
         lines.append(f"warning: deadline missed by {missed}")
     return "\n".join(lines) + "\n"
+
+
+def config_bounds_text(cfg: Config) -> str:
+    """What `codegen can-bound` prints for ``cfg``: the message set used, its bounds, and the config's d_max beside them.
+
+    The set is the config's ``[can]`` (parsed with it), else :func:`default_can_spec`.
+    """
+    if cfg.can is not None:
+        spec, origin = cfg.can, f"[can] of {cfg.source}"
+    else:
+        spec, origin = default_can_spec(), f"the default one ({cfg.source} has no [can] table)"
+    bounds = delay_bounds(spec, cfg.T)
+    g = cfg.gpc
+    same = "equals" if g.d_max == bounds.d_max else "differs from"
+    return (f"message set: {origin}\n{format_bounds(bounds)}"
+            f"config: gpc.d_max = {g.d_max} (gain table d = {g.d_min}..{g.d_max}) {same} the d_M = {bounds.d_max} "
+            f"of the analysis\n")
