@@ -86,9 +86,9 @@ def _compare_reference(plan) -> float:
     scenario length, chunk_runs x network cases x scenarios columns), all
     on the nominal plant: what the campaign costs without per-draw plants.
     """
-    from codegen.study.campaign.validation import _error_samples, _geometry, _metrics
-    from codegen.study.closedloop import PhysicalPlant
-    from codegen.study.compare import _run_links, _stack_links
+    from codegen.study.batch_loop import run_links, stack_links
+    from codegen.study.campaign.validation import error_samples, geometry, segment_metrics
+    from codegen.study.plants import PhysicalPlant
     from codegen.network.links import realise
     from codegen.model.plant import PlantModel
     from codegen.model.simulator import Simulator
@@ -96,7 +96,7 @@ def _compare_reference(plan) -> float:
     spec = plan.spec
     sim = Simulator(PlantModel(spec.base.plant), spec.base.T)
     y0 = float(sim.initial_state(plan.u0)[7])
-    n_err = _error_samples(spec.base)
+    n_err = error_samples(spec.base)
     by_len: dict[int, list] = {}
     for sc in spec.scenarios:
         b = sc.build(spec.base.T, y0)
@@ -107,12 +107,12 @@ def _compare_reference(plan) -> float:
         per = spec.chunk_runs * len(spec.networks)
         nets = [realise(spec.networks[0].network, n, seed=s) for s in range(per)]
         cols = [(b, i) for b in built for i in range(per)]
-        links = _stack_links([nets[i] for _, i in cols])
+        links = stack_links([nets[i] for _, i in cols])
         r2 = np.ascontiguousarray(np.stack([b.r for b, _ in cols], axis=1))
         for ctrl in plan.controllers:
-            res = _run_links(PhysicalPlant(sim, plan.u0), ctrl, links, r2, plan.u0, y0)
+            res = run_links(PhysicalPlant(sim, plan.u0).batch(len(cols)), ctrl, links, r2, plan.u0, y0)
             for k, (b, _) in enumerate(cols):
-                _metrics(b, _geometry(b, y0), res.y[k:k + 1], res.u[k:k + 1], n_err, plan.u_limits)
+                segment_metrics(b, geometry(b, y0), res.y[k:k + 1], res.u[k:k + 1], n_err, plan.u_limits)
             samples += len(cols) * n
     return (time.perf_counter() - t0) / samples
 

@@ -9,12 +9,13 @@ import pytest
 
 from test_campaign_spec import write_spec
 
-from codegen.study.campaign.chunks import ColumnPlants, run_chunk, run_columns, simulate_cells, simulator_of
+from codegen.study.batch_loop import run_links, stack_links, zero_network
+from codegen.study.campaign.chunks import run_chunk, simulate_cells, simulator_of
 from codegen.study.campaign.draws import draw, plant_of
 from codegen.study.campaign.plan import campaign_digest, make_plan
 from codegen.study.campaign.spec import load_spec
 from codegen.study.closedloop import PhysicalPlant, run_closed_loop
-from codegen.study.compare import _run_links, _stack_links, _zero_net
+from codegen.study.plants import BatchPhysicalPlant
 from codegen.network.links import realise
 from codegen.model.plant import PlantModel
 from codegen.model.simulator import Simulator
@@ -47,7 +48,7 @@ def scalar_run(plan, v, c, j, run, nudge_y0: bool = False):
     y0 = float(sim.initial_state(plan.u0)[7])
     scen = spec.scenarios[j].build(spec.base.T, y0)
     if spec.variants[v].controller == "pi_no_delay":
-        net = _zero_net(scen.n)
+        net = zero_network(scen.n)
     else:
         net = realise(spec.networks[c].network, scen.n, seed=spec.seed + run)
     y0c = float(np.nextafter(y0, np.inf)) if nudge_y0 else y0
@@ -87,16 +88,22 @@ def test_a_row_does_not_depend_on_the_batch_it_is_stepped_in(plan, cells):
 
 
 def test_columns_of_one_plant_step_as_compare_s_batch_loop(plan):
+    # Per-column setpoints, starts and plants (the campaign's form) give what one setpoint, one start
+    # and one plant for every column (compare's form) give, and each column is its scalar run.
     spec = plan.spec
     sim = Simulator(PlantModel(spec.base.plant), spec.base.T)
     y0 = float(sim.initial_state(plan.u0)[7])
     scen = spec.scenarios[0].build(spec.base.T, y0)
-    links = _stack_links([realise(spec.networks[1].network, scen.n, seed=s) for s in range(4)])
+    nets = [realise(spec.networks[1].network, scen.n, seed=s) for s in range(4)]
+    links = stack_links(nets)
     for ctrl in plan.controllers:
-        ref = _run_links(PhysicalPlant(sim, plan.u0), ctrl, links, scen.r, plan.u0, y0)
-        got = run_columns(ColumnPlants([sim], np.zeros(4, dtype=np.int64), plan.u0), ctrl, links,
-                          np.ascontiguousarray(np.tile(scen.r[:, None], (1, 4))), plan.u0, np.full(4, y0))
+        ref = run_links(PhysicalPlant(sim, plan.u0).batch(4), ctrl, links, scen.r, plan.u0, y0)
+        got = run_links(BatchPhysicalPlant([sim], np.zeros(4, dtype=np.int64), plan.u0), ctrl, links,
+                        np.ascontiguousarray(np.tile(scen.r[:, None], (1, 4))), plan.u0, np.full(4, y0))
         assert np.array_equal(bits(ref.y), bits(got.y)) and np.array_equal(bits(ref.u), bits(got.u))
+        for i, net in enumerate(nets):
+            one = run_closed_loop(PhysicalPlant(sim, plan.u0), ctrl, net, scen.r, plan.u0, y0)
+            assert np.array_equal(bits(one.y), bits(got.y[i])) and np.array_equal(bits(one.u), bits(got.u[i]))
 
 
 def test_rows_come_in_variant_network_scenario_run_order_with_their_draws(plan, cells):

@@ -14,7 +14,7 @@ from codegen.law.gpc import GpcController
 from codegen.design.methods import design_method
 from verify.binding.cbuild import build_module
 from verify.sil.scenarios import LONG_RUN, default_scenarios, scenario_names
-from verify.sil.loop import ArxPlantFast, make_plant, prepare_links, run_sil
+from verify.sil.loop import make_plant, prepare_links, run_sil
 from verify.binding.twin import CBinding, detect_variants, make_twin
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -41,15 +41,16 @@ def binding(paper, tmp_path_factory):
     return CBinding(build_module(d, build_root=BUILD_ROOT), v.prefix, v.numeric_type), v
 
 
-def test_fast_arx_plant_is_the_closedloop_arx_plant_bit_for_bit():
+def test_each_column_of_the_batched_arx_plant_is_the_scalar_arx_plant_bit_for_bit():
     rng = np.random.default_rng(3)
     A, B = (1.0, -1.781, 0.8039), (3.312e-5, 1.22e-4)
-    a, b = ArxPlant(A, B, 0.3, 0.01), ArxPlantFast(A, B, 0.3, 0.01)
-    for u in rng.uniform(-2, 12, 2000):
-        assert a.output() == b.output()
-        a.advance(float(u))
-        b.advance(float(u))
-    assert np.float64(a.output()).view(np.uint64) == np.float64(b.output()).view(np.uint64)
+    scalar, batch = [ArxPlant(A, B, 0.3, 0.01) for _ in range(3)], ArxPlant(A, B, 0.3, 0.01).batch(3)
+    for u in rng.uniform(-2, 12, (2000, 3)):
+        assert np.array_equal(np.array([p.output() for p in scalar]).view(np.uint64), batch.output().view(np.uint64))
+        for p, v in zip(scalar, u):
+            p.advance(float(v))
+        batch.advance(u)
+    assert np.array_equal(np.array([p.output() for p in scalar]).view(np.uint64), batch.output().view(np.uint64))
 
 
 def test_scenarios_cover_what_the_issue_asks(paper):

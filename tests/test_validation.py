@@ -12,7 +12,8 @@ import pytest
 from tools import paper_identified
 
 from codegen.study.closedloop import PhysicalPlant, make_controllers, run_closed_loop
-from codegen.study.compare import CompareError, _run_links, _stack_links, make_scenario
+from codegen.study.batch_loop import run_links, stack_links
+from codegen.study.compare import CompareError, make_scenario
 from codegen.base.config import PlantParams, SpreadSpec, load_config
 from codegen.network.links import realise
 from codegen.model.plant import I_PC, I_PD, I_PL, I_PR, I_XP, PlantModel
@@ -137,7 +138,8 @@ def test_per_run_setpoints_equal_scalar_runs_bit_for_bit():
     r2 = np.stack([scen[j].r for j, _ in cols], axis=1)
     ctrls = make_controllers(IDENT)
     for name in ("pi", "smith", "gpc_scheduled"):
-        res = _run_links(PhysicalPlant(sim, u0), ctrls[name], _stack_links([nets[i] for _, i in cols]), r2, u0, y0)
+        res = run_links(PhysicalPlant(sim, u0).batch(len(cols)), ctrls[name], stack_links([nets[i] for _, i in cols]),
+                        r2, u0, y0)
         for c, (j, i) in enumerate(cols):
             ref = run_closed_loop(PhysicalPlant(sim, u0), ctrls[name], nets[i], scen[j].r, u0, y0)
             assert bits_equal(res.y[c], ref.y) and bits_equal(res.u[c], ref.u), (name, j, i)

@@ -32,10 +32,11 @@ from codegen.law.gpc import (
     STATUS_RESET_FALLBACK,
     STATUS_SATURATED,
     TAU_MAX,
+    DelayWindow,
     GpcController,
 )
 
-__all__ = ["BatchGpcController"]
+__all__ = ["BatchDelayWindow", "BatchGpcController"]
 
 
 class _History:
@@ -67,6 +68,103 @@ class _History:
             self.rows[h] = v
             self.rows[h + self.n] = v
             self.head = h
+
+
+class BatchDelayWindow:
+    """:class:`codegen.law.gpc.DelayWindow` over m instances: the same integers, the C's ring layout.
+
+    Parameters
+    ----------
+    n, d_min, d_max : int
+        Window length and the clamp of the estimate (as the scalar window).
+    tau_source : {"message", "age"}
+        Which τ :meth:`observe` lets in (see the scalar window).
+    m : int
+        Number of instances.
+
+    Attributes
+    ----------
+    ring : ndarray (m, n) uint16
+    total, pos, count : ndarray (m,)
+        The scalar window's ``total``, ``pos``, ``count`` of every instance
+        (int32: Σ τ <= 1000 · 65535, so 4 Σ τ + n < 2^31 stays exact).
+    seen : ndarray (m,) bool
+    """
+
+    def __init__(self, n: int, d_min: int, d_max: int, tau_source: str, m: int):
+        self.n, self.d_min, self.d_max, self.m = int(n), int(d_min), int(d_max), int(m)
+        self.every_sample = tau_source == "age"
+        self.reset()
+
+    @classmethod
+    def like(cls, window: DelayWindow, m: int) -> "BatchDelayWindow":
+        """m instances of the scalar ``window``'s settings."""
+        return cls(window.n, window.d_min, window.d_max, "age" if window.every_sample else "message", m)
+
+    def reset(self) -> None:
+        """Every instance empty, as :meth:`DelayWindow.reset`."""
+        m = self.m
+        self.ring = np.zeros((m, self.n), dtype=np.uint16)
+        self._ring_flat = self.ring.reshape(-1)
+        self._ring_base = np.arange(m, dtype=np.int64) * self.n
+        self.total = np.zeros(m, dtype=np.int32)
+        self.pos = np.zeros(m, dtype=np.int32)
+        self.count = np.zeros(m, dtype=np.int32)
+        self._full = False  # every count has reached n
+        self.seen = np.zeros(m, dtype=bool)
+
+    def observe(self, tau: np.ndarray, new: np.ndarray) -> None:
+        """:meth:`DelayWindow.observe` of every instance: push what the τ rule lets in."""
+        np.logical_or(self.seen, new, out=self.seen)
+        self.push(self.seen if self.every_sample else new, tau)
+
+    def push(self, mask: np.ndarray, tau: np.ndarray) -> None:
+        """:meth:`DelayWindow.push` of τ for the instances in ``mask``."""
+        every = bool(mask.all())
+        if not every and not mask.any():
+            return
+        ring, pos = self._ring_flat, self.pos
+        idx = self._ring_base + pos  # slot pos of each instance in the flat (m, n) ring
+        old = ring.take(idx)
+        if every:
+            # total += τ − ring[pos], as the C's (sum − ring[pos]) + τ, which cannot wrap.
+            self.total = (self.total - old) + tau
+            ring[idx] = tau
+            nxt = pos + 1
+            nxt[nxt == self.n] = 0
+            self.pos = nxt
+            if not self._full:
+                self.count = np.minimum(self.count + 1, self.n)
+                self._full = bool(self.count.min() == self.n)
+            return
+        # The same integers without branches: Δ = τ − ring[pos] where pushed, else 0 (int32: exact).
+        delta = tau.astype(np.int32) - old
+        delta *= mask
+        self.total = self.total + delta
+        ring[idx] = old + delta
+        nxt = pos + mask
+        nxt[nxt == self.n] = 0
+        self.pos = nxt
+        if not self._full:
+            self.count = self.count + (mask & (self.count < self.n))
+            self._full = bool(self.count.min() == self.n)
+
+    def estimate(self) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`DelayWindow.estimate`: (d̂ clamped, clamped) per instance."""
+        count = self.count
+        if self._full:  # every window holds n values (it never shrinks before a reset)
+            d = (2 * (2 * self.total) + count) // (2 * count)  # round_half_up_ratio(2 Σ, count)
+        else:
+            c = np.maximum(count, 1)
+            d = (2 * (2 * self.total) + c) // (2 * c)
+            empty = count == 0
+            if empty.any():  # no τ yet: the largest delay, not clamped
+                d = np.where(empty, self.d_max, d)
+        clamped = d > self.d_max
+        if self.d_min > 0:  # d̂ >= 0 always: a low clamp at 0 never fires
+            clamped |= d < self.d_min
+            d = np.maximum(d, self.d_min)
+        return np.minimum(d, self.d_max), clamped
 
 
 class BatchGpcController:
@@ -123,9 +221,7 @@ class BatchGpcController:
         # Coefficients as a table (1 + n_y + n_du, rows): T, S[0..n_y-1], R[1..n_du].
         rows = [[c.T[j], *c.S[j], *c.R[j][1:]] for j in range(len(c.d))]
         self.coef = np.ascontiguousarray(np.array(rows, dtype=real).T)
-        w = c.window
-        self.N, self.d_min, self.d_max = w.n, int(w.d_min), int(w.d_max)
-        self.every_sample = w.every_sample
+        self.N = c.window.n
         self.buffer_delay = None if c.buffer is None else int(c.buffer.delay)
         self._tmp_y = np.empty((self.n_y, self.m), dtype=real)
         self._tmp_du = np.empty((self.n_du, self.m), dtype=real)
@@ -138,34 +234,30 @@ class BatchGpcController:
 
     # --- state -------------------------------------------------------------------
 
-    def reset(self, u0: float | None = None, y0: float | None = None) -> None:
-        """Every instance as ``GpcController.reset(u0, y0)`` leaves the scalar law (its code, on a copy)."""
-        ref = copy.deepcopy(self.c)
-        ref.reset(u0, y0)
+    def reset(self, u0=None, y0=None) -> None:
+        """Every instance as ``GpcController.reset(u0, y0)`` leaves the scalar law (its code, on a copy).
+
+        ``u0`` and ``y0`` are None (the operating point), numbers, or
+        arrays of shape (m,): instance i starts as the scalar law reset with
+        ``(u0[i], y0[i])`` (each distinct pair is reset once).
+        """
         m, real = self.m, self.real
+        u_prev, y_rest, r_prev, status = self._reset_values(u0, y0)
         self._yh = _History(self.n_y, m, real)
-        self._yh.fill(ref.yh)
+        self._yh.fill([y_rest] * self.n_y)
         self._duh = _History(self.n_du, m, real)
-        self._duh.fill(ref.duh)
-        self.u_prev = np.full(m, ref.u_prev, dtype=real)
-        self.r_prev = np.full(m, ref.r_prev, dtype=real)
-        self.seen = np.zeros(m, dtype=bool)
-        self.row = np.full(m, ref.row, dtype=np.int32)
+        self._duh.fill([real(0.0)] * self.n_du)
+        self.u_prev, self.r_prev, self.status = u_prev, r_prev, status
+        self.row = np.full(m, len(self.c.d) - 1 if self.scheduled else 0, dtype=np.int32)
         if self.scheduled:  # (1 + n_y + n_du, m): each instance's active row of coefficients
             self._k = np.take(self.coef, self.row, axis=1)
-        self.status = np.full(m, ref.status, dtype=np.uint8)
         self.out_status = np.zeros(m, dtype=np.uint8)
-        self._pending = bool(ref.status & STATUS_RESET_FALLBACK)
-        if self.buffer_delay is None:
-            self.tau_ring = np.zeros((m, self.N), dtype=np.uint16)
-            self._ring_flat = self.tau_ring.reshape(-1)
-            self._ring_base = np.arange(m, dtype=np.int64) * self.N
-            # Small integers (Σ τ <= 1000 · 65535, so 4 Σ τ + N < 2^31): int32 is exact and faster.
-            self.tau_sum = np.zeros(m, dtype=np.int32)
-            self.tau_pos = np.zeros(m, dtype=np.int32)
-            self.tau_count = np.zeros(m, dtype=np.int32)
-            self._full = False  # every count has reached N
-        else:
+        # The reset's fallback bit, reported once by the first step (per instance).
+        fallback = status & np.uint8(STATUS_RESET_FALLBACK)
+        self._pending = fallback if fallback.any() else None
+        # The scalar law keeps a window in the buffered method too (only ``seen`` is used there).
+        self.window = BatchDelayWindow.like(self.c.window, m)
+        if self.buffer_delay is not None:
             nb = self.buffer_delay + 1
             # Every instance ages its ring by one slot per sample, so yb_pos is the same for all: row j of
             # these (slot j of every instance) is also kept at row j + nb, and age a is row pos + a, no wrap.
@@ -174,6 +266,50 @@ class BatchGpcController:
             self._yb_flat, self._have_flat = self._yb2.reshape(-1), self._have2.reshape(-1)
             self._bpos = 0
             self.yb_pos = np.zeros(m, dtype=np.int64)
+
+    def _reset_values(self, u0, y0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(u_prev, y history value, r_prev, status) per instance, from the scalar reset of each distinct pair."""
+        m, real = self.m, self.real
+        ref = copy.deepcopy(self.c)
+        if np.ndim(u0) == 0 and np.ndim(y0) == 0:
+            pairs = [(u0, y0)]
+            which = np.zeros(m, dtype=np.int64)
+        else:
+            c = self.c
+            u = np.broadcast_to(np.asarray(c.u0 if u0 is None else u0, dtype=np.float64), (m,))
+            y = np.broadcast_to(np.asarray(c.y0 if y0 is None else y0, dtype=np.float64), (m,))
+            index: dict = {}
+            which = np.array([index.setdefault(p, len(index)) for p in zip(u.tolist(), y.tolist())], dtype=np.int64)
+            pairs = list(index)
+        got = []
+        for uu, yy in pairs:
+            ref.reset(uu, yy)
+            got.append((ref.u_prev, ref.yh[0] if ref.n_y else ref.r_prev, ref.r_prev, ref.status))
+        u_prev, y_rest, r_prev = (np.array([g[k] for g in got], dtype=real)[which] for k in range(3))
+        status = np.array([g[3] for g in got], dtype=np.uint8)[which]
+        return u_prev, y_rest, r_prev, status
+
+    @property
+    def seen(self) -> np.ndarray:
+        """Whether a frame has arrived since the reset, per instance (the C's ``seen``)."""
+        return self.window.seen
+
+    @property
+    def tau_ring(self) -> np.ndarray:
+        """(m, N) uint16: the C's ``tau_ring`` of every instance."""
+        return self.window.ring
+
+    @property
+    def tau_sum(self) -> np.ndarray:
+        return self.window.total
+
+    @property
+    def tau_pos(self) -> np.ndarray:
+        return self.window.pos
+
+    @property
+    def tau_count(self) -> np.ndarray:
+        return self.window.count
 
     @property
     def yh(self) -> np.ndarray:
@@ -225,8 +361,7 @@ class BatchGpcController:
             raise ValueError(f"y and r must be {np.dtype(real).name} arrays (round them once, as the C's inputs)")
         if tau.dtype != np.uint16 and (tau.min() < 0 or tau.max() > TAU_MAX):
             raise ValueError(f"tau must be in 0..{TAU_MAX}")
-        reported = STATUS_RESET_FALLBACK if self._pending else 0
-        self._pending = False
+        reported, self._pending = self._pending, None
         yh0 = self._yh.view[0] if self.n_y else None
         # Status bits as uint8 arithmetic on the masks (every bit is below 64).
         status = (~new).view(np.uint8) * np.uint8(STATUS_MEASUREMENT_MISSING)
@@ -238,14 +373,13 @@ class BatchGpcController:
                 y = np.where(ok, y, yh0)
                 r = np.where(ok, r, self.r_prev)
             if self.buffer_delay is not None:
-                np.logical_or(self.seen, new, out=self.seen)
+                np.logical_or(self.window.seen, new, out=self.window.seen)
                 y, gap = self._buffer_read(y, tau, new if finite_all else new & ok, yh0)
                 status |= gap.view(np.uint8) * np.uint8(STATUS_BUFFER_GAP)
             else:
-                np.logical_or(self.seen, new, out=self.seen)
-                self._push(self.seen if self.every_sample else new, tau)
+                self.window.observe(tau, new)
             if self.scheduled:
-                d_hat, clamped = self._estimate()
+                d_hat, clamped = self.window.estimate()
                 status |= clamped.view(np.uint8) * np.uint8(STATUS_DELAY_CLAMPED)
                 row = d_hat - self.d0
                 # Each instance's coefficient column, gathered again only where its row changed.
@@ -277,56 +411,8 @@ class BatchGpcController:
         self.u_prev = u
         self.r_prev = r
         self.status = status
-        self.out_status = status | np.uint8(reported) if reported else status
+        self.out_status = status if reported is None else status | reported
         return u
-
-    def _push(self, mask: np.ndarray, tau: np.ndarray) -> None:
-        """:meth:`DelayWindow.push` of τ for the instances in ``mask``."""
-        every = bool(mask.all())
-        if not every and not mask.any():
-            return
-        ring, pos = self._ring_flat, self.tau_pos
-        idx = self._ring_base + pos  # slot pos of each instance in the flat (m, N) ring
-        old = ring.take(idx)
-        if every:
-            # total += τ − ring[pos], as the C's (sum − ring[pos]) + τ, which cannot wrap.
-            self.tau_sum = (self.tau_sum - old) + tau
-            ring[idx] = tau
-            nxt = pos + 1
-            nxt[nxt == self.N] = 0
-            self.tau_pos = nxt
-            if not self._full:
-                self.tau_count = np.minimum(self.tau_count + 1, self.N)
-                self._full = bool(self.tau_count.min() == self.N)
-            return
-        # The same integers without branches: Δ = τ − ring[pos] where pushed, else 0 (int32: exact).
-        delta = tau.astype(np.int32) - old
-        delta *= mask
-        self.tau_sum = self.tau_sum + delta
-        ring[idx] = old + delta
-        nxt = pos + mask
-        nxt[nxt == self.N] = 0
-        self.tau_pos = nxt
-        if not self._full:
-            self.tau_count = self.tau_count + (mask & (self.tau_count < self.N))
-            self._full = bool(self.tau_count.min() == self.N)
-
-    def _estimate(self) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`DelayWindow.estimate`: (d̂ clamped, clamped) per instance."""
-        count = self.tau_count
-        if self._full:  # every window holds N values (it never shrinks before a reset)
-            d = (2 * (2 * self.tau_sum) + count) // (2 * count)  # round_half_up_ratio(2 Σ, count)
-        else:
-            c = np.maximum(count, 1)
-            d = (2 * (2 * self.tau_sum) + c) // (2 * c)
-            empty = count == 0
-            if empty.any():  # no τ yet: the largest delay, not clamped
-                d = np.where(empty, self.d_max, d)
-        clamped = d > self.d_max
-        if self.d_min > 0:  # d̂ >= 0 always: a low clamp at 0 never fires
-            clamped |= d < self.d_min
-            d = np.maximum(d, self.d_min)
-        return np.minimum(d, self.d_max), clamped
 
     def _buffer_read(self, y, tau, store, prev) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`codegen.network.receiver.MeasurementBuffer.read` per instance, in the same ring layout."""

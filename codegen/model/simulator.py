@@ -46,6 +46,7 @@ reference that the tests and the benchmark compare with.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Sequence
 
 import numba
 import numpy as np
@@ -63,6 +64,8 @@ __all__ = [
     "Simulator",
     "reference_run",
     "default_initial_state",
+    "stacked_tables",
+    "step_columns",
 ]
 
 DEFAULT_N_SUB = 4
@@ -469,6 +472,67 @@ def _step_kernel(z0, u, cur, TAB, n_sub, m, m2, h, zout):
         _advance(z, u[k], cur, TAB, W, n_sub, m, m2, h)
         for r in range(9):
             zout[k, r] = z[r]
+
+
+@numba.njit(cache=True)
+def _step_columns_kernel(z, u, TABS, which, n_sub, m, m2, h):
+    # As _step_kernel (voltage input), with the table set of each row's own plant.
+    zz = np.empty(9)
+    W = np.empty(_W_LEN)
+    for k in range(z.shape[0]):
+        for r in range(9):
+            zz[r] = z[k, r]
+        _advance(zz, u[k], False, TABS[which[k]], W, n_sub, m, m2, h)
+        for r in range(9):
+            z[k, r] = zz[r]
+
+
+def stacked_tables(sims: Sequence["Simulator"]) -> np.ndarray:
+    """The table sets of several simulators of one resolution, one row each, for :func:`step_columns`.
+
+    Parameters
+    ----------
+    sims : sequence of Simulator
+        Simulators of the same ``T``, ``n_sub``, ``n_grid`` and ``n_fine``
+        (their plants may differ).
+
+    Returns
+    -------
+    ndarray, shape (len(sims), table length)
+
+    Raises
+    ------
+    ValueError
+        When the simulators differ in T or resolution (their tables would not line up).
+    """
+    s0 = sims[0]
+    for s in sims:
+        if (s.n_sub, s.n_grid, s.n_fine, s.h) != (s0.n_sub, s0.n_grid, s0.n_fine, s0.h):
+            raise ValueError("the column plants must share T and the simulator's resolution")
+    return np.ascontiguousarray(np.stack([s._tab for s in sims]))
+
+
+def step_columns(z: np.ndarray, u: np.ndarray, tables: np.ndarray, which: np.ndarray, sim: "Simulator") -> None:
+    """Advance every row of ``z`` one sample in place, row k with the plant of ``tables[which[k]]``.
+
+    Per row the IEEE-754 operations of :meth:`Simulator.step` with that
+    plant's simulator (the same compiled sample step), voltage input.
+
+    Parameters
+    ----------
+    z : ndarray, shape (rows, 9)
+        C-contiguous float64 states, overwritten with the next ones.
+    u : ndarray, shape (rows,)
+        Voltage held over the sample.
+    tables : ndarray
+        :func:`stacked_tables` of the simulators.
+    which : ndarray of int64, shape (rows,)
+        Row of ``tables`` for each row of ``z``.
+    sim : Simulator
+        Any of the stacked simulators (gives the resolution).
+    """
+    _step_columns_kernel(z, np.ascontiguousarray(u, dtype=np.float64), tables, which, sim.n_sub, sim.n_grid,
+                         sim.n_fine, sim.h)
 
 
 # --- tables ------------------------------------------------------------------

@@ -1,19 +1,19 @@
-"""Closed loops over the network: plants on one interface, the controllers of a config, and the sample loop."""
+"""Closed loops over the network: the controllers of a config and the sample loop (plants: :mod:`codegen.study.plants`)."""
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
 
-import dataclasses
-
 from codegen.base.config import Config, paper_horizons
-from codegen.law.gpc import TAU_MAX, GpcController
-from codegen.law.baselines import PiController, SmithPredictor
 from codegen.design.methods import design_methods
+from codegen.law.baselines import PiController, SmithPredictor
+from codegen.law.gpc import TAU_MAX, GpcController
 from codegen.network.links import Realisation
+from codegen.study.plants import ArxPlant, PhysicalPlant  # re-exported: the loop's plants
 
 __all__ = [
     "ArxPlant",
@@ -29,52 +29,6 @@ __all__ = [
 ]
 
 CONTROLLER_NAMES = ("pi_no_delay", "pi", "smith", "gpc_average", "gpc_identification", "gpc_scheduled")
-
-
-class ArxPlant:
-    """The design model as a plant: A y(k) = B u(k-1), around the operating point (u0, y0)."""
-
-    def __init__(self, A: Sequence[float], B: Sequence[float], u0: float = 0.0, y0: float = 0.0):
-        self.A, self.B = [float(a) for a in A], [float(b) for b in B]
-        self.u0, self.y0 = float(u0), float(y0)
-        self.reset()
-
-    def reset(self) -> None:
-        self.dy = [0.0] * (len(self.A) - 1)  # y(k)-y0, y(k-1)-y0, …
-        self.du = [0.0] * len(self.B)  # u(k-1)-u0, …
-        self.y = self.y0
-
-    def output(self) -> float:
-        return self.y
-
-    def advance(self, u: float) -> None:
-        """Hold u over the current sample and move to the next."""
-        self.du = [u - self.u0] + self.du[:-1]
-        acc = 0.0
-        for b, v in zip(self.B, self.du):
-            acc += b * v
-        for a, v in zip(self.A[1:], self.dy):
-            acc -= a * v
-        if self.dy:
-            self.dy = [acc] + self.dy[:-1]
-        self.y = self.y0 + acc
-
-
-class PhysicalPlant:
-    """The valve–clutch simulator as a plant; the output is the piston displacement x_p."""
-
-    def __init__(self, simulator, u0: float):
-        self.sim, self.u0 = simulator, float(u0)
-        self.reset()
-
-    def reset(self) -> None:
-        self.z = self.sim.initial_state(self.u0)
-
-    def output(self) -> float:
-        return float(self.z[7])
-
-    def advance(self, u: float) -> None:
-        self.z = self.sim.step(self.z, float(u))
 
 
 @dataclass(frozen=True)

@@ -12,15 +12,15 @@ from typing import Callable, Sequence
 import control
 import numpy as np
 
-from codegen.study.closedloop import CONTROLLER_NAMES, ArxPlant, PhysicalPlant, make_controllers
 from codegen.base.config import Config
-from codegen.law.gpc import TAU_MAX, GpcController
-from codegen.law.baselines import PiController, SmithPredictor
-from codegen.design.methods import design_method
 from codegen.base.errors import CodegenError
 from codegen.base.limits import check_flag, check_run_samples
-from codegen.network.receiver import BatchMeasurementBuffer
+from codegen.design.methods import design_method
+from codegen.law.gpc import GpcController
 from codegen.network.links import Realisation, realise
+from codegen.study.batch_loop import BatchResult, run_links, stack_links, zero_network
+from codegen.study.closedloop import CONTROLLER_NAMES, make_controllers
+from codegen.study.plants import ArxPlant, PhysicalPlant
 
 __all__ = [
     "CompareError",
@@ -55,13 +55,11 @@ METRICS = (
 
 _CHUNK = 250  # runs stepped together: bounds memory, sets the progress granularity
 
-# The Monte Carlo runs all seeds of a case in lockstep: each controller and
-# plant has a batch twin below that performs, per run, the same IEEE-754
-# operations in the same order as the scalar objects of codegen.law.gpc
-# and codegen.study.closedloop, on arrays over the runs (elementwise numpy
-# operations are single IEEE operations; no reductions, no fused
-# multiply-add).  So run_batch equals run_closed_loop bit for bit, seed by
-# seed (tested), at a small fraction of the per-sample interpreter cost.
+# The Monte Carlo runs all seeds of a case in lockstep through
+# codegen.study.batch_loop: the array forms of the controllers and plants
+# perform, per run, the IEEE-754 operations of the scalar objects in the
+# same order, so run_batch equals run_closed_loop bit for bit, seed by seed
+# (tested), at a small fraction of the per-sample interpreter cost.
 
 
 class CompareError(CodegenError):
@@ -180,310 +178,7 @@ def run_metrics(y: np.ndarray, u: np.ndarray, scenario: Scenario, u0: float, u_m
         }
 
 
-
-
-# --- batch twins of the plants and controllers --------------------------------
-
-class _BatchWindow:
-    """:class:`codegen.law.gpc.DelayWindow` over runs (integers, so exact)."""
-
-    def __init__(self, n: int, d_min: int, d_max: int, runs: int):
-        self.n, self.d_min, self.d_max = n, d_min, d_max
-        self.ar = np.arange(runs)
-        self.ring = np.zeros((n, runs), dtype=np.int64)
-        self.pos = np.zeros(runs, dtype=np.int64)
-        self.count = np.zeros(runs, dtype=np.int64)
-        self.total = np.zeros(runs, dtype=np.int64)
-
-    def push(self, mask: np.ndarray, tau: np.ndarray) -> None:
-        old = self.ring[self.pos, self.ar]
-        self.total = np.where(mask, self.total + (tau - old), self.total)
-        self.ring[self.pos, self.ar] = np.where(mask, tau, old)
-        nxt = self.pos + 1
-        nxt[nxt == self.n] = 0
-        self.pos = np.where(mask, nxt, self.pos)
-        self.count = np.where(mask & (self.count < self.n), self.count + 1, self.count)
-
-    def estimate(self) -> np.ndarray:
-        c = np.maximum(self.count, 1)
-        d = (2 * (2 * self.total) + c) // (2 * c)  # round_half_up_ratio(2·Σ, count)
-        d = np.where(self.count == 0, self.d_max, d)
-        return np.minimum(np.maximum(d, self.d_min), self.d_max)
-
-
-class _BatchTau:
-    """Which τ enter the window: the message rule or the age rule (after a first frame)."""
-
-    def __init__(self, source: str, runs: int):
-        self.age = source == "age"
-        self.seen = np.zeros(runs, dtype=bool)
-
-    def mask(self, new: np.ndarray) -> np.ndarray:
-        self.seen |= new
-        return self.seen if self.age else new
-
-
-class _BatchGpc:
-    def __init__(self, c: GpcController, runs: int):
-        if c.dtype is not np.float64:
-            raise CompareError(f"{c.name}: the batch loop runs float64 controllers only")
-        self.c, self.runs = c, runs
-        self.scheduled = c.scheduled
-        self.R_T = np.array(c.R, dtype=np.float64).T.copy()  # (n_du + 1, rows)
-        self.S_T = np.array(c.S, dtype=np.float64).T.copy()
-        self.T_arr = np.array(c.T, dtype=np.float64)
-        self.d_arr = np.array(c.d, dtype=np.int64)
-        self.buffer = None if c.buffer is None else BatchMeasurementBuffer(c.buffer.delay, runs)
-
-    def reset(self, u0: float, y0: float) -> None:
-        c, runs = self.c, self.runs
-        self.u_prev = np.full(runs, float(u0))
-        self.yh = [np.full(runs, float(y0))] * c.n_y
-        self.duh = [np.zeros(runs)] * c.n_du
-        self.r_prev = np.full(runs, float(y0))
-        self.window = _BatchWindow(c.window.n, c.window.d_min, c.window.d_max, runs)
-        self.tau = _BatchTau(c.tau_source, runs)
-        self.row = np.full(runs, len(c.d) - 1 if c.scheduled else 0, dtype=np.int64)
-        if self.buffer is not None:
-            self.buffer.reset()
-
-    def step(self, y: np.ndarray, tau: np.ndarray, new: np.ndarray, r: float) -> np.ndarray:
-        c = self.c
-        ok = (np.abs(y) <= c.limit) & (abs(r) <= c.limit)
-        if not ok.all():
-            y = np.where(ok, y, self.yh[0])
-            r = np.where(ok, r, self.r_prev)
-        if self.buffer is not None:
-            y, _ = self.buffer.read(y, tau, new & ok, self.yh[0])
-        else:
-            mask = self.tau.mask(new)
-            if mask.any():
-                self.window.push(mask, tau)
-        self.yh = [y] + self.yh[:-1]
-        if self.scheduled:
-            self.row = self.window.estimate() - c.d[0]
-            S = np.take(self.S_T, self.row, axis=1)
-            R = np.take(self.R_T, self.row, axis=1)
-            acc = np.take(self.T_arr, self.row) * r
-        else:
-            S, R = c.S[0], c.R[0]
-            acc = c.T[0] * r
-        for i in range(c.n_y):
-            acc = acc - S[i] * self.yh[i]
-        for i in range(1, c.n_du + 1):
-            acc = acc - R[i] * self.duh[i - 1]
-        u = self.u_prev + acc
-        # As the scalar law: above u_max clamps high, anything not >= u_min (NaN too) to u_min.
-        u = np.where(u > c.u_max, c.u_max, np.where(u >= c.u_min, u, c.u_min))
-        if c.n_du:
-            self.duh = [u - self.u_prev] + self.duh[:-1]
-        self.u_prev = u
-        self.r_prev = r
-        return u
-
-    def active_delay(self) -> np.ndarray:
-        return self.d_arr[self.row]
-
-
-class _BatchPi:
-    def __init__(self, c: PiController, runs: int):
-        self.c, self.runs = c, runs
-
-    def reset(self, u0: float, y0: float) -> None:
-        self.u_prev = np.full(self.runs, float(u0))
-        self.e_prev = np.zeros(self.runs)
-
-    def control(self, y: np.ndarray, r: float) -> np.ndarray:
-        c = self.c
-        e = r - y
-        u = self.u_prev + c.kp * (e - self.e_prev) + c.ki_t * e
-        # Python's min(max(u, lo), hi), NaN and signed zeros included.
-        u = np.where(c.u_min > u, c.u_min, u)
-        u = np.where(c.u_max < u, c.u_max, u)
-        self.e_prev = e
-        self.u_prev = u
-        return u
-
-    def step(self, y, tau, new, r) -> np.ndarray:
-        return self.control(y, r)
-
-    def active_delay(self) -> None:
-        return None
-
-
-class _BatchSmith:
-    def __init__(self, c: SmithPredictor, runs: int):
-        self.c, self.runs = c, runs
-        self.pi = _BatchPi(c.pi, runs)
-        self.L = c.d_max + len(c.A)
-        self.ar = np.arange(runs)
-
-    def reset(self, u0: float, y0: float) -> None:
-        c = self.c
-        self.pi.reset(u0, y0)
-        self.window = _BatchWindow(c.window.n, c.window.d_min, c.window.d_max, self.runs)
-        self.tau = _BatchTau(c.tau_source, self.runs)
-        gain = sum(c.B) / sum(c.A)
-        # Ring buffer of ŷ(k), ŷ(k-1), …: model_y[j] = buf[(head + j) % L].
-        self.buf = np.full((self.L, self.runs), gain * u0)
-        self.head = 0
-        self.model_u = [np.full(self.runs, float(u0))] * len(c.B)
-
-    def step(self, y: np.ndarray, tau: np.ndarray, new: np.ndarray, r: float) -> np.ndarray:
-        c, L = self.c, self.L
-        mask = self.tau.mask(new)
-        if mask.any():
-            self.window.push(mask, tau)
-        d_hat = self.window.estimate()
-        # The scalar sums start from the integer 0, as Python's sum() does.
-        yk = 0
-        for b, uu in zip(c.B, self.model_u):
-            yk = yk + b * uu
-        s = 0
-        for j, a in enumerate(c.A[1:]):
-            s = s + a * self.buf[(self.head + j) % L]
-        yk = yk - s
-        self.head = (self.head - 1) % L
-        self.buf[self.head] = yk
-        feedback = y + yk - self.buf[(self.head + d_hat) % L, self.ar]
-        u = self.pi.control(feedback, r)
-        self.model_u = [u] + self.model_u[:-1]
-        return u
-
-    def active_delay(self) -> None:
-        return None
-
-
-def _batch_controller(c, runs: int):
-    if isinstance(c, GpcController):
-        return _BatchGpc(c, runs)
-    if isinstance(c, SmithPredictor):
-        return _BatchSmith(c, runs)
-    if isinstance(c, PiController):
-        return _BatchPi(c, runs)
-    raise CompareError(f"no batch loop for controller {type(c).__name__}")
-
-
-class _BatchArx:
-    def __init__(self, p: ArxPlant, runs: int):
-        self.A, self.B, self.u0, self.y0, self.runs = p.A, p.B, p.u0, p.y0, runs
-
-    def reset(self) -> None:
-        z = np.zeros(self.runs)
-        self.dy = [z] * (len(self.A) - 1)
-        self.du = [z] * len(self.B)
-        self.y = np.full(self.runs, self.y0)
-
-    def output(self) -> np.ndarray:
-        return self.y
-
-    def advance(self, u: np.ndarray) -> None:
-        self.du = [u - self.u0] + self.du[:-1]
-        acc = 0.0
-        for b, v in zip(self.B, self.du):
-            acc = acc + b * v
-        for a, v in zip(self.A[1:], self.dy):
-            acc = acc - a * v
-        if self.dy:
-            self.dy = [acc] + self.dy[:-1]
-        self.y = self.y0 + acc
-
-
-class _BatchPhysical:
-    def __init__(self, p: PhysicalPlant, runs: int):
-        self.sim, self.u0, self.runs = p.sim, p.u0, runs
-
-    def reset(self) -> None:
-        z0 = np.asarray(self.sim.initial_state(self.u0), dtype=np.float64)
-        self.z = np.ascontiguousarray(np.tile(z0, (self.runs, 1)))
-
-    def output(self) -> np.ndarray:
-        return self.z[:, 7].copy()
-
-    def advance(self, u: np.ndarray) -> None:
-        self.sim.step(self.z, np.ascontiguousarray(u, dtype=np.float64), out=self.z)
-
-
-def _batch_plant(plant, runs: int):
-    if isinstance(plant, ArxPlant):
-        return _BatchArx(plant, runs)
-    if isinstance(plant, PhysicalPlant):
-        return _BatchPhysical(plant, runs)
-    raise CompareError(f"no batch loop for plant {type(plant).__name__}")
-
-
-@dataclass(frozen=True)
-class _Links:
-    """Receiver arrays of several realisations, (n, runs) each."""
-
-    sc_held: np.ndarray
-    sc_fresh: np.ndarray
-    tau: np.ndarray
-    ca_held: np.ndarray
-
-
-def _stack_links(nets: Sequence[Realisation]) -> _Links:
-    sc_held, sc_fresh, tau, ca_held = [], [], [], []
-    for net in nets:
-        sc, ca = net.links()
-        sc_held.append(sc.held)
-        sc_fresh.append(sc.fresh)
-        tau.append(np.minimum(np.where(sc.held >= 0, sc.age, 0), TAU_MAX))  # uint16_t on the ECU
-        ca_held.append(ca.held)
-    st = lambda xs: np.ascontiguousarray(np.stack(xs, axis=1))  # noqa: E731
-    return _Links(st(sc_held), st(sc_fresh), st(tau), st(ca_held))
-
-
-@dataclass(frozen=True)
-class BatchResult:
-    """Signals of several closed-loop runs, shape (runs, n) each (as :class:`LoopResult`)."""
-
-    r: np.ndarray
-    y: np.ndarray
-    u: np.ndarray
-    u_applied: np.ndarray
-    tau: np.ndarray
-    fresh: np.ndarray
-    d_hat: np.ndarray
-
-
-def _run_links(plant, controller, links: _Links, r: np.ndarray, u0: float, y0: float) -> BatchResult:
-    # r is (n,), one setpoint for every run, or (n, runs), one per run: the
-    # batch twins only combine r elementwise, so each run's operations are
-    # those of a scalar run with its own setpoint (codegen.study.campaign.validation batches
-    # the scenarios of one length that way).
-    n, runs = links.sc_held.shape
-    per_run = np.ndim(r) == 2
-    p = _batch_plant(plant, runs)
-    c = _batch_controller(controller, runs)
-    p.reset()
-    c.reset(u0, y0)
-    ar = np.arange(runs)
-    y = np.empty((n, runs))
-    u = np.empty((n, runs))
-    ua = np.empty((n, runs))
-    d_hat = np.full((n, runs), -1, dtype=np.int64)
-    y0f, u0f = float(y0), float(u0)
-    for k in range(n):
-        y[k] = p.output()
-        h = links.sc_held[k]
-        measured = np.where(h >= 0, y[np.maximum(h, 0), ar], y0f)
-        u[k] = c.step(measured, links.tau[k], links.sc_fresh[k], r[k] if per_run else float(r[k]))
-        active = c.active_delay()
-        if active is not None:
-            d_hat[k] = active
-        hc = links.ca_held[k]
-        ua[k] = np.where(hc >= 0, u[np.maximum(hc, 0), ar], u0f)
-        p.advance(ua[k])
-    return BatchResult(r=r.T.copy() if per_run else r, y=y.T.copy(), u=u.T.copy(), u_applied=ua.T.copy(),
-                       tau=links.tau.T.copy(), fresh=links.sc_fresh.T.copy(), d_hat=d_hat.T.copy())
-
-
-def _first_run(res: BatchResult) -> BatchResult:
-    """The first run of a batch, kept (as a batch of one) for the figures."""
-    return BatchResult(r=res.r, y=res.y[:1].copy(), u=res.u[:1].copy(), u_applied=res.u_applied[:1].copy(),
-                       tau=res.tau[:1].copy(), fresh=res.fresh[:1].copy(), d_hat=res.d_hat[:1].copy())
-
+# --- batch runs ---------------------------------------------------------------
 
 def run_batch(plant, controller, nets: Sequence[Realisation], r: np.ndarray, u0: float,
               y0: float) -> BatchResult:
@@ -512,7 +207,7 @@ def run_batch(plant, controller, nets: Sequence[Realisation], r: np.ndarray, u0:
     r = np.asarray(r, dtype=np.float64)
     if any(net.n != r.size for net in nets):
         raise CompareError("every realisation must have as many samples as the setpoint")
-    return _run_links(plant, controller, _stack_links(nets), r, u0, y0)
+    return run_links(plant.batch(len(nets)), controller, stack_links(nets), r, u0, y0)
 
 
 # --- the comparison -------------------------------------------------------------
@@ -617,12 +312,6 @@ def _controllers(dc: Config) -> tuple[dict, str]:
     return ctrls, alt
 
 
-def _zero_net(n: int) -> Realisation:
-    z = np.zeros(n, dtype=np.int64)
-    f = np.zeros(n, dtype=bool)
-    return Realisation(sc_delay=z, ca_delay=z.copy(), sc_lost=f, ca_lost=f.copy())
-
-
 def _network_text(cfg: Config) -> str:
     s = cfg.network
     if s.distribution == "trace":
@@ -652,6 +341,56 @@ def _delay_counts(nets: Sequence[Realisation]) -> dict[str, np.ndarray]:
             total[:a.size] += a
         out[key] = total
     return out
+
+
+def _plans(cfg: Config, identified: Config | None) -> tuple[list[tuple], str]:
+    """The cases (key, title, plant kind, design config, controllers, plant, u0, y0) and the other τ rule."""
+    paper_ctrls, alt = _controllers(cfg)
+    plans = [("arx", "ARX model as plant, design config's design", "arx", cfg, paper_ctrls,
+              ArxPlant(cfg.model.A, cfg.model.B, cfg.model.u0, cfg.model.y0), cfg.model.u0, cfg.model.y0)]
+    if identified is not None:
+        from codegen.model.plant import PlantModel
+        from codegen.model.simulator import Simulator
+
+        sim = Simulator(PlantModel(cfg.plant), cfg.T)
+        u0, y0 = identified.model.u0, identified.model.y0
+        ident_ctrls, _ = _controllers(identified)
+        plans.append(("physical", "physical simulator, identified design", "physical", identified,
+                      ident_ctrls, PhysicalPlant(sim, u0), u0, y0))
+        plans.append(("physical_paper", "physical simulator, design config's design", "physical", cfg,
+                      paper_ctrls, PhysicalPlant(sim, u0), u0, y0))
+    return plans, alt
+
+
+def _run_case(plan: tuple, kind: str, cfg: Config, chunks: list[list[Realisation]], zero: Realisation, runs: int,
+              tick: Callable[[], None]) -> CaseResult:
+    """Every controller of one case over the seeds, a batch per chunk of realisations."""
+    key, title, plant_kind, dc, ctrls, plant, u0, y0 = plan
+    c = cfg.compare
+    scen = make_scenario(kind, c.step, c.duration, cfg.T, y0)
+    limits = (dc.actuator.u_min, dc.actuator.u_max)
+    metrics: dict[str, dict[str, np.ndarray]] = {}
+    example: dict[str, BatchResult] = {}
+    for name, ctrl in ctrls.items():
+        values = {m: np.empty(runs) for m in METRICS}
+        at = 0
+        for part in chunks:
+            links = stack_links([zero] * len(part) if name == "pi_no_delay" else part)
+            res = run_links(plant.batch(len(part)), ctrl, links, scen.r, u0, y0)
+            for i in range(len(part)):
+                row = run_metrics(res.y[i], res.u[i], scen, u0, *limits)
+                for m in METRICS:
+                    values[m][at + i] = row[m]
+            if at == 0:
+                example[name] = res.column(0)
+            at += len(part)
+            tick()
+        metrics[name] = values
+    tau_of = {name: getattr(ctrl, "tau_source", "") for name, ctrl in ctrls.items()}
+    design = "paper" if dc.model.source == "paper" else "identified"
+    return CaseResult(key=key, title=title, plant=plant_kind, design=design, u0=float(u0), y0=float(y0),
+                      u_limits=limits, scenario=scen, names=tuple(ctrls), schedule_tau=tau_of, metrics=metrics,
+                      example=example)
 
 
 def compare(cfg: Config, identified: Config | None = None, *, runs=None, scenario=None,
@@ -700,54 +439,17 @@ def compare(cfg: Config, identified: Config | None = None, *, runs=None, scenari
     seeds = tuple(cfg.network.seed + i for i in range(runs))
     nets = [realise(cfg.network, n, seed=s) for s in seeds]
     chunks = [nets[i:i + _CHUNK] for i in range(0, runs, _CHUNK)]
-    zero = _zero_net(n)
-
-    paper_ctrls, alt = _controllers(cfg)
-    plans = [("arx", "ARX model as plant, design config's design", "arx", cfg, paper_ctrls,
-              ArxPlant(cfg.model.A, cfg.model.B, cfg.model.u0, cfg.model.y0), cfg.model.u0, cfg.model.y0)]
-    if identified is not None:
-        from codegen.model.plant import PlantModel
-        from codegen.model.simulator import Simulator
-
-        sim = Simulator(PlantModel(cfg.plant), cfg.T)
-        u0, y0 = identified.model.u0, identified.model.y0
-        ident_ctrls, _ = _controllers(identified)
-        plans.append(("physical", "physical simulator, identified design", "physical", identified,
-                      ident_ctrls, PhysicalPlant(sim, u0), u0, y0))
-        plans.append(("physical_paper", "physical simulator, design config's design", "physical", cfg,
-                      paper_ctrls, PhysicalPlant(sim, u0), u0, y0))
-
+    plans, alt = _plans(cfg, identified)
     total = sum(len(p[4]) for p in plans) * len(chunks)
     done = 0
-    cases = []
-    for key, title, plant_kind, dc, ctrls, plant, u0, y0 in plans:
-        scen = make_scenario(kind, c.step, c.duration, cfg.T, y0)
-        limits = (dc.actuator.u_min, dc.actuator.u_max)
-        metrics: dict[str, dict[str, np.ndarray]] = {}
-        example: dict[str, BatchResult] = {}
-        for name, ctrl in ctrls.items():
-            values = {m: np.empty(runs) for m in METRICS}
-            at = 0
-            for part in chunks:
-                links = _stack_links([zero] * len(part) if name == "pi_no_delay" else part)
-                res = _run_links(plant, ctrl, links, scen.r, u0, y0)
-                for i in range(len(part)):
-                    row = run_metrics(res.y[i], res.u[i], scen, u0, *limits)
-                    for m in METRICS:
-                        values[m][at + i] = row[m]
-                if at == 0:
-                    example[name] = _first_run(res)
-                at += len(part)
-                done += 1
-                if progress is not None:
-                    progress(done, total)
-            metrics[name] = values
-        tau_of = {name: getattr(ctrl, "tau_source", "") for name, ctrl in ctrls.items()}
-        design = "paper" if dc.model.source == "paper" else "identified"
-        cases.append(CaseResult(key=key, title=title, plant=plant_kind, design=design, u0=float(u0),
-                                y0=float(y0), u_limits=limits, scenario=scen, names=tuple(ctrls),
-                                schedule_tau=tau_of, metrics=metrics, example=example))
 
+    def tick() -> None:
+        nonlocal done
+        done += 1
+        if progress is not None:
+            progress(done, total)
+
+    cases = [_run_case(plan, kind, cfg, chunks, zero_network(n), runs, tick) for plan in plans]
     lambdas = {"design config": _lambdas(cfg)}
     if identified is not None:
         lambdas["identified"] = _lambdas(identified)

@@ -11,8 +11,8 @@ same setpoint and faults, M network realisations, e.g. M seeds from
 :func:`seeded_scenarios`):
 
 - the plant is the batch form of the scalar SIL plant (the ARX model or
-  the physical simulator; :mod:`codegen.study.compare`'s ``_BatchArx`` and
-  ``_BatchPhysical``, bit for bit the scalar plants per column);
+  the physical simulator; ``plant.batch(m)`` of :mod:`codegen.study.plants`,
+  bit for bit the scalar plant per column);
 - the network links come from :func:`verify.sil.loop.prepare_links` of each
   scenario, so every instance sees exactly the inputs that
   :func:`verify.sil.loop.run_sil` would give it;
@@ -302,30 +302,20 @@ class _TwinImage:
 # --- plants and scenarios -----------------------------------------------------------------
 
 def batch_plant(plant, m: int):
-    """The batch form of a SIL plant (:func:`verify.sil.loop.make_plant`'s, or :mod:`codegen.study.closedloop`'s) over m columns.
+    """The batch form of a SIL plant (a :mod:`codegen.study.plants` plant, as :func:`verify.sil.loop.make_plant` gives).
 
-    Column i performs the scalar plant's operations in its order (the
-    batch plants of :mod:`codegen.study.compare`, tested equal to the scalar ones).
+    Column i performs the scalar plant's operations in its order (tested
+    equal to the scalar plant).
 
     Raises
     ------
     VerifyError
         For a plant without a batch form.
     """
-    from codegen.study.closedloop import ArxPlant, PhysicalPlant
-    from codegen.study.compare import _BatchArx, _BatchPhysical
-
-    from verify.sil.loop import ArxPlantFast, PhysicalPlantFast
-
-    if isinstance(plant, ArxPlantFast):
-        plant = ArxPlant((1.0, *plant.A1), plant.B, plant.u0, plant.y0)
-    elif isinstance(plant, PhysicalPlantFast):
-        plant = PhysicalPlant(plant.sim, plant.u0)
-    if isinstance(plant, ArxPlant):
-        return _BatchArx(plant, m)
-    if isinstance(plant, PhysicalPlant):
-        return _BatchPhysical(plant, m)
-    raise VerifyError(f"no batch form of the plant {type(plant).__name__}")
+    batch = getattr(plant, "batch", None)
+    if batch is None:
+        raise VerifyError(f"no batch form of the plant {type(plant).__name__}")
+    return batch(m)
 
 
 def with_networks(sc: Scenario, nets: Sequence) -> list[Scenario]:
@@ -555,7 +545,7 @@ def run_sil_batch(bb: BatchBinding, twin: GpcController, plant, scenarios: Seque
     twin : GpcController
         The scalar twin (:func:`verify.binding.twin.make_twin`); the batch twin is
         made from it, and the scalar rerun uses it.
-    plant : ArxPlantFast or PhysicalPlantFast
+    plant : codegen.study.plants.ArxPlant or PhysicalPlant
         The SIL plant (:func:`verify.sil.loop.make_plant`); batched by
         :func:`batch_plant`, used as is by the rerun.
     scenarios : sequence of Scenario

@@ -13,7 +13,8 @@ The loop is written for speed (see ``bench/bench_sil.py``): the network
 links are precomputed as lists, the structs are read as one ``bytes``
 copy each, the twin's image is packed with a precompiled ``struct``
 format, and the loop itself allocates only those bytes (which it keeps as
-the record); the plants shift their histories in place. The twin,
+the record); the plants (:mod:`codegen.study.plants`) shift their
+histories in place. The twin,
 :class:`codegen.law.gpc.GpcController`, rebuilds its short history
 lists each step.
 """
@@ -27,83 +28,27 @@ import numpy as np
 
 from codegen.base.config import Config
 from codegen.law.gpc import STATUS_SATURATED, TAU_MAX
+from codegen.study.plants import ArxPlant, PhysicalPlant
 
 from verify.sil.scenarios import Scenario
 from verify.binding.numeric import FloatCodec, codec_of
 from verify.binding.twin import REAL, CBinding, Mismatch, compare_after_step
 
-__all__ = ["ArxPlantFast", "PhysicalPlantFast", "make_plant", "SilRun", "LoopRun", "prepare_links",
+__all__ = ["make_plant", "SilRun", "LoopRun", "prepare_links",
            "run_sil", "run_loop", "CStepper"]
 
 
 # --- plants ------------------------------------------------------------------------
 
-class ArxPlantFast:
-    """:class:`codegen.study.closedloop.ArxPlant` with the same arithmetic in the same order, without allocations.
-
-    A y(k) = B u(k-1) around (u0, y0): ``advance(u)`` shifts u − u0 in,
-    acc = 0 + Σ b_i du_i − Σ a_i dy_i (in that order), y = y0 + acc.
-    """
-
-    kind = "arx"
-
-    def __init__(self, A, B, u0: float = 0.0, y0: float = 0.0):
-        self.A1 = [float(a) for a in A[1:]]
-        self.B = [float(b) for b in B]
-        self.u0, self.y0 = float(u0), float(y0)
-        self.reset()
-
-    def reset(self) -> None:
-        self.dy = [0.0] * len(self.A1)
-        self.du = [0.0] * len(self.B)
-        self.y = self.y0
-
-    def output(self) -> float:
-        return self.y
-
-    def advance(self, u: float) -> None:
-        du, dy = self.du, self.dy
-        du.pop()
-        du.insert(0, u - self.u0)
-        acc = 0.0
-        for b, v in zip(self.B, du):
-            acc += b * v
-        for a, v in zip(self.A1, dy):
-            acc -= a * v
-        if dy:
-            dy.pop()
-            dy.insert(0, acc)
-        self.y = self.y0 + acc
-
-
-class PhysicalPlantFast:
-    """The valve–clutch simulator (output x_p), stepped in place: ``Simulator.step(z, u, out=z)``."""
-
-    kind = "physical"
-
-    def __init__(self, simulator, u0: float):
-        self.sim, self.u0 = simulator, float(u0)
-        self.reset()
-
-    def reset(self) -> None:
-        self.z = np.ascontiguousarray(self.sim.initial_state(self.u0), dtype=np.float64)
-
-    def output(self) -> float:
-        return float(self.z[7])
-
-    def advance(self, u: float) -> None:
-        self.sim.step(self.z, u, out=self.z)
-
-
 def make_plant(cfg: Config):
     """The plant of ``cfg``'s scenarios: the ARX model for ``model.source = "paper"``, else the simulator."""
     m = cfg.model
     if m.source == "paper":
-        return ArxPlantFast(m.A, m.B, m.u0, m.y0)
+        return ArxPlant(m.A, m.B, m.u0, m.y0)
     from codegen.model.plant import PlantModel
     from codegen.model.simulator import Simulator
 
-    return PhysicalPlantFast(Simulator(PlantModel(cfg.plant), cfg.T), m.u0)
+    return PhysicalPlant(Simulator(PlantModel(cfg.plant), cfg.T), m.u0)
 
 
 # --- network ----------------------------------------------------------------------

@@ -4,17 +4,17 @@ A chunk is a pure, seeded function of (plan, index): the draws of its runs
 (:mod:`codegen.study.campaign.draws`) give one simulator per draw, built once and
 used by every variant, network case and scenario; then per variant and
 scenario length one batch is stepped, a column per (network case, scenario,
-run), with the array twins of the controllers that ``codegen compare`` uses
-(:mod:`codegen.study.compare`). The plants differ per column, so the batch plant
-here steps each column with its own simulator tables through the
-simulator's own compiled sample step (``codegen.model.simulator._advance``): per
+run), through the closed-loop engine that ``codegen compare`` uses
+(:func:`codegen.study.batch_loop.run_links`). The plants differ per column:
+:class:`codegen.study.plants.BatchPhysicalPlant` steps each column with its
+own simulator tables through the simulator's own compiled sample step, per
 column the same IEEE-754 operations as :meth:`Simulator.step`. Each column
 therefore equals :func:`codegen.study.closedloop.run_closed_loop` of its plant,
 controller and network realisation bit for bit (tested), whatever the
 batch it is in: a replay of one run reproduces its row exactly.
 
 Rows (one per closed-loop run) are in the order variant, network case,
-scenario, run. Per row, from :func:`codegen.study.campaign.validation._metrics`
+scenario, run. Per row, from :func:`codegen.study.campaign.validation.segment_metrics`
 over the scenario's setpoint segments: rise, overshoot and settling (the
 worst segment; undefined when a segment never reaches 90 % or never
 settles), the error ``requirements.error_time`` after each change and at
@@ -29,93 +29,17 @@ import time
 from dataclasses import dataclass, field
 from typing import Sequence
 
-import numba
 import numpy as np
 
-from codegen.study.compare import BatchResult, _BatchGpc, _batch_controller, _stack_links, _zero_net
 from codegen.network.links import realise
-from codegen.model.simulator import _W_LEN, _advance
+from codegen.study.batch_loop import run_links, stack_links, zero_network
 from codegen.study.campaign.draws import draw, plant_of
-from codegen.study.campaign.plan import CampaignPlan
-from codegen.study.campaign.validation import _error_samples, _geometry, _metrics
-
 from codegen.study.campaign.metrics import METRICS
+from codegen.study.campaign.plan import CampaignPlan
+from codegen.study.campaign.validation import error_samples, geometry, segment_metrics
+from codegen.study.plants import BatchPhysicalPlant
 
-__all__ = ["METRICS", "ColumnPlants", "run_columns", "ChunkOutput", "run_chunk", "simulate_cells", "simulator_of"]
-
-
-
-@numba.njit(cache=True)
-def _step_columns(z, u, TABS, which, n_sub, m, m2, h):
-    # As codegen.model.simulator._step_kernel, with the table set of each column's own plant.
-    zz = np.empty(9)
-    W = np.empty(_W_LEN)
-    for k in range(z.shape[0]):
-        for r in range(9):
-            zz[r] = z[k, r]
-        _advance(zz, u[k], False, TABS[which[k]], W, n_sub, m, m2, h)
-        for r in range(9):
-            z[k, r] = zz[r]
-
-
-class ColumnPlants:
-    """Physical plants over columns: column j is simulator ``sims[which[j]]`` started at rest at u0."""
-
-    def __init__(self, sims: Sequence, which: np.ndarray, u0: float):
-        s0 = sims[0]
-        for s in sims:
-            if (s.n_sub, s.n_grid, s.n_fine, s.h) != (s0.n_sub, s0.n_grid, s0.n_fine, s0.h):
-                raise ValueError("the column plants must share T and the simulator's resolution")
-        self.n_sub, self.m, self.m2, self.h = s0.n_sub, s0.n_grid, s0.n_fine, s0.h
-        self.tabs = np.ascontiguousarray(np.stack([s._tab for s in sims]))
-        self.which = np.ascontiguousarray(which, dtype=np.int64)
-        z0 = np.stack([np.asarray(s.initial_state(u0), dtype=np.float64) for s in sims])
-        self.z0 = np.ascontiguousarray(z0[self.which])
-
-    def reset(self) -> None:
-        self.z = self.z0.copy()
-
-    def output(self) -> np.ndarray:
-        return self.z[:, 7].copy()
-
-    def advance(self, u: np.ndarray) -> None:
-        _step_columns(self.z, np.ascontiguousarray(u, dtype=np.float64), self.tabs, self.which,
-                      self.n_sub, self.m, self.m2, self.h)
-
-
-def run_columns(plants: ColumnPlants, controller, links, r: np.ndarray, u0: float, y0: np.ndarray) -> BatchResult:
-    """:func:`codegen.study.compare._run_links` with a plant, a setpoint and a start y0 per column.
-
-    ``r`` is (n, columns); ``y0`` (columns,) is each plant's rest output,
-    where the controller starts (bumpless) and what it holds before the
-    first frame arrives. The loop is ``_run_links``'s, line for line.
-    """
-    n, cols = links.sc_held.shape
-    c = _batch_controller(controller, cols)
-    plants.reset()
-    c.reset(u0, 0.0)
-    if isinstance(c, _BatchGpc):  # its y history and last setpoint start at the column's y0 (PI, Smith: u0 only)
-        c.yh = [y0.copy()] * c.c.n_y
-        c.r_prev = y0.copy()
-    ar = np.arange(cols)
-    y = np.empty((n, cols))
-    u = np.empty((n, cols))
-    ua = np.empty((n, cols))
-    d_hat = np.full((n, cols), -1, dtype=np.int64)
-    u0f = float(u0)
-    for k in range(n):
-        y[k] = plants.output()
-        h = links.sc_held[k]
-        measured = np.where(h >= 0, y[np.maximum(h, 0), ar], y0)
-        u[k] = c.step(measured, links.tau[k], links.sc_fresh[k], r[k])
-        active = c.active_delay()
-        if active is not None:
-            d_hat[k] = active
-        hc = links.ca_held[k]
-        ua[k] = np.where(hc >= 0, u[np.maximum(hc, 0), ar], u0f)
-        plants.advance(ua[k])
-    return BatchResult(r=r.T.copy(), y=y.T.copy(), u=u.T.copy(), u_applied=ua.T.copy(), tau=links.tau.T.copy(),
-                       fresh=links.sc_fresh.T.copy(), d_hat=d_hat.T.copy())
+__all__ = ["METRICS", "ChunkOutput", "run_chunk", "simulate_cells", "simulator_of"]
 
 
 def _worst(v: np.ndarray) -> float:
@@ -177,13 +101,30 @@ class ChunkOutput:
     timing: dict = field(default_factory=dict)
 
 
+def _fill_row(out: dict, pos: int, scen, geo, y: np.ndarray, u: np.ndarray, n_err: int | None,
+              limits: tuple[float, float]) -> None:
+    """Row ``pos`` of ``out``: the metrics of one run (y, u of shape (1, n))."""
+    rise, over, settle, err, sat, stable = segment_metrics(scen, geo, y, u, n_err, limits)
+    e = np.abs(scen.r - y[0])
+    final = [100.0 * float(e[b - 1]) / abs(d) for (_, b, _), d in zip(geo.segments, geo.delta)]
+    out["rise_time_s"][pos] = _worst(rise[0])
+    out["overshoot_pct"][pos] = _worst(over[0])
+    out["settling_time_s"][pos] = _worst(settle[0])
+    out["error_pct"][pos] = _worst(err[0])
+    out["final_error_pct"][pos] = _worst(np.array(final))
+    out["saturated_pct"][pos] = float(sat[0])
+    out["max_abs_u_V"][pos] = float(np.max(np.abs(u[0])))
+    out["iae_m_s"][pos] = math.fsum(e.tolist()) * scen.T
+    out["stable"][pos] = bool(stable[0])
+
+
 def simulate_cells(plan: CampaignPlan, runs: Sequence[int], variants: Sequence[int] | None = None,
                    cases: Sequence[int] | None = None, scenarios: Sequence[int] | None = None,
                    keep: bool = False, timing: dict | None = None):
     """Rows of the runs ``runs`` for the given variant, network case and scenario indices (default: all).
 
     Returns ``(columns, kept)``: a dict of row arrays in the order variant,
-    case, scenario, run; and with ``keep`` the :class:`BatchResult` of each
+    case, scenario, run; and with ``keep`` the :class:`codegen.study.batch_loop.BatchResult` of each
     row as ``kept[(v, c, j, i)]`` (one column each).
     """
     spec = plan.spec
@@ -193,9 +134,9 @@ def simulate_cells(plan: CampaignPlan, runs: Sequence[int], variants: Sequence[i
     J = list(range(len(spec.scenarios))) if scenarios is None else list(scenarios)
     dr = _prepare(plan, runs, timing)
     R = len(dr.runs)
-    T, n_err = spec.base.T, _error_samples(spec.base)
+    T, n_err = spec.base.T, error_samples(spec.base)
     built = {(j, i): spec.scenarios[j].build(T, float(dr.y0[i])) for j in J for i in range(R)}
-    geos = {key: _geometry(b, float(dr.y0[key[1]])) for key, b in built.items()}
+    geos = {key: geometry(b, float(dr.y0[key[1]])) for key, b in built.items()}
     by_len: dict[int, list[int]] = {}
     for j in J:
         by_len.setdefault(built[(j, 0)].n, []).append(j)
@@ -218,38 +159,23 @@ def simulate_cells(plan: CampaignPlan, runs: Sequence[int], variants: Sequence[i
             cols = [(c, j, i) for c in C for j in group for i in range(R)]
             t = time.perf_counter()
             if no_delay:
-                links = _stack_links([_zero_net(n)] * len(cols))
+                links = stack_links([zero_network(n)] * len(cols))
             else:
-                links = _stack_links([nets[(c, n, i)] for c, _, i in cols])
+                links = stack_links([nets[(c, n, i)] for c, _, i in cols])
             timing["networks_s"] += time.perf_counter() - t
             t = time.perf_counter()
-            plants = ColumnPlants(dr.sims, np.array([i for _, _, i in cols]), plan.u0)
+            plants = BatchPhysicalPlant(dr.sims, np.array([i for _, _, i in cols]), plan.u0)
             r2 = np.ascontiguousarray(np.stack([built[(j, i)].r for _, j, i in cols], axis=1))
-            y0c = np.array([dr.y0[i] for _, _, i in cols])
-            res = run_columns(plants, ctrl, links, r2, plan.u0, y0c)
+            # Each column's controller starts (bumpless) at its plant's rest output.
+            res = run_links(plants, ctrl, links, r2, plan.u0, plants.rest_output())
             timing["stepping_s"] = timing.get("stepping_s", 0.0) + time.perf_counter() - t
             t = time.perf_counter()
             for col, (c, j, i) in enumerate(cols):
-                scen, geo = built[(j, i)], geos[(j, i)]
-                y, u = res.y[col:col + 1], res.u[col:col + 1]
-                rise, over, settle, err, sat, stable = _metrics(scen, geo, y, u, n_err, plan.u_limits)
-                e = np.abs(scen.r - y[0])
-                final = [100.0 * float(e[b - 1]) / abs(d) for (_, b, _), d in zip(geo.segments, geo.delta)]
                 pos = ((vk * len(C) + pos_c[c]) * len(J) + pos_j[j]) * R + i
-                out["rise_time_s"][pos] = _worst(rise[0])
-                out["overshoot_pct"][pos] = _worst(over[0])
-                out["settling_time_s"][pos] = _worst(settle[0])
-                out["error_pct"][pos] = _worst(err[0])
-                out["final_error_pct"][pos] = _worst(np.array(final))
-                out["saturated_pct"][pos] = float(sat[0])
-                out["max_abs_u_V"][pos] = float(np.max(np.abs(u[0])))
-                out["iae_m_s"][pos] = math.fsum(e.tolist()) * T
-                out["stable"][pos] = bool(stable[0])
+                _fill_row(out, pos, built[(j, i)], geos[(j, i)], res.y[col:col + 1], res.u[col:col + 1], n_err,
+                          plan.u_limits)
                 if keep:
-                    kept[(v, c, j, dr.runs[i])] = BatchResult(
-                        r=res.r[col:col + 1].copy(), y=res.y[col:col + 1].copy(), u=res.u[col:col + 1].copy(),
-                        u_applied=res.u_applied[col:col + 1].copy(), tau=res.tau[col:col + 1].copy(),
-                        fresh=res.fresh[col:col + 1].copy(), d_hat=res.d_hat[col:col + 1].copy())
+                    kept[(v, c, j, dr.runs[i])] = res.column(col)
             timing["metrics_s"] = timing.get("metrics_s", 0.0) + time.perf_counter() - t
 
     # Identity columns, in the same order.

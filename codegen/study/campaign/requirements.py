@@ -46,7 +46,8 @@ from typing import Callable, Iterable
 import numpy as np
 
 from codegen.base.config import Config, RequirementsSpec
-from codegen.study.campaign.validation import PlantRun, Validation, _max, _mean, validate, validation_csv
+from codegen.study.campaign.validation import (PlantRun, Validation, max_over_runs, mean_over_runs, validate,
+                                               validation_csv)
 
 __all__ = [
     "REQUIREMENTS",
@@ -189,8 +190,8 @@ def _speedups(val: Validation, name: str):
     for k, sm in enumerate(nom[name].scenarios):
         if sm.scenario.kind != "step":
             continue
-        c = _mean(sm.settling_time_s[:, 0])
-        base = [v for v in (_mean(nom[b].scenarios[k].settling_time_s[:, 0]) for b in ("pi", "smith"))
+        c = mean_over_runs(sm.settling_time_s[:, 0])
+        base = [v for v in (mean_over_runs(nom[b].scenarios[k].settling_time_s[:, 0]) for b in ("pi", "smith"))
                 if not math.isnan(v)]
         if math.isnan(c):
             s = 0.0
@@ -213,19 +214,19 @@ def judge_controller(val: Validation, name: str, spec: RequirementsSpec) -> tupl
         v, where = _worst(items, req.upper)
         out.append(_check(req, getattr(spec, key), v, where))
 
-    add("rise_time_max", _segments(nom, "rise_time_s", _mean, True))
-    add("overshoot_max_pct", _segments(nom, "overshoot_pct", _max, False))
-    add("settling_time_max", _segments(nom, "settling_time_s", _mean, True))
-    add("error_max_pct", _segments(nom, "error_pct", _max, False))
-    add("saturated_max_pct", ((_max(sm.saturated_pct), sm.scenario.name) for sm in nom.scenarios))
+    add("rise_time_max", _segments(nom, "rise_time_s", mean_over_runs, True))
+    add("overshoot_max_pct", _segments(nom, "overshoot_pct", max_over_runs, False))
+    add("settling_time_max", _segments(nom, "settling_time_s", mean_over_runs, True))
+    add("error_max_pct", _segments(nom, "error_pct", max_over_runs, False))
+    add("saturated_max_pct", ((max_over_runs(sm.saturated_pct), sm.scenario.name) for sm in nom.scenarios))
     plants = [nom, *spread]
     bad = [p.plant for p in plants if not p.stable]
     out.append(_check(by["stability"], 0.0, float(len(bad)), ", ".join(bad), of=len(plants)))
     if spread:
         add("robust_overshoot_max_pct",
-            (x for pr in spread for x in _segments(pr, "overshoot_pct", _max, False, spread=True)))
+            (x for pr in spread for x in _segments(pr, "overshoot_pct", max_over_runs, False, spread=True)))
         add("robust_settling_max",
-            (x for pr in spread for x in _segments(pr, "settling_time_s", _mean, True, spread=True)))
+            (x for pr in spread for x in _segments(pr, "settling_time_s", mean_over_runs, True, spread=True)))
     else:
         out.append(_not_run(by["robust_overshoot_max_pct"], spec.robust_overshoot_max_pct))
         out.append(_not_run(by["robust_settling_max"], spec.robust_settling_max))
@@ -352,8 +353,8 @@ def _stable_table(val: Validation) -> list[str]:
         cells = []
         for n in names:
             pr = val.spread[n][k]
-            over = _worst(_segments(pr, "overshoot_pct", _max, False), True)[0]
-            settle = _worst(_segments(pr, "settling_time_s", _mean, True), True)[0]
+            over = _worst(_segments(pr, "overshoot_pct", max_over_runs, False), True)[0]
+            settle = _worst(_segments(pr, "settling_time_s", mean_over_runs, True), True)[0]
             state = "stable" if pr.stable else f"**unstable** ({pr.unstable_runs} runs)"
             cells.append(f"{state}, overshoot {_fmt(over, 1.0, '%')}, settling {_fmt(settle, 1e3, 'ms')}")
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
@@ -387,14 +388,14 @@ def _per_scenario(rep: RequirementsReport) -> list[str]:
     for sm in val.nominal[name].scenarios:
         for j in range(sm.overshoot_pct.shape[1]):
             title = sm.segment_name(j)
-            rise = _fmt(_mean(sm.rise_time_s[:, j]), 1e3, "ms", False) if sm.scenario.step_like else "—"
-            settle = _fmt(_mean(sm.settling_time_s[:, j]), 1e3, "ms", False) if sm.scenario.step_like else "—"
+            rise = _fmt(mean_over_runs(sm.rise_time_s[:, j]), 1e3, "ms", False) if sm.scenario.step_like else "—"
+            settle = _fmt(mean_over_runs(sm.settling_time_s[:, j]), 1e3, "ms", False) if sm.scenario.step_like else "—"
             lim = rep.limits.get(sm.scenario.name) if len(sm.segments) == 1 else None
             lim_text = (f"{_fmt(lim.rise, 1e3, 'ms', False)} / {_fmt(lim.t90, 1e3, 'ms', False)}"
                         if lim is not None else "—")
-            lines.append(f"| {title} | {rise} | {_fmt(_max(sm.overshoot_pct[:, j]), 1.0, '%', False)} | {settle} | "
-                         f"{_fmt(_max(sm.error_pct[:, j]), 1.0, '%', False)} | "
-                         f"{_fmt(_max(sm.saturated_pct), 1.0, '%', False)} | {lim_text} |")
+            lines.append(f"| {title} | {rise} | {_fmt(max_over_runs(sm.overshoot_pct[:, j]), 1.0, '%', False)} | {settle} | "
+                         f"{_fmt(max_over_runs(sm.error_pct[:, j]), 1.0, '%', False)} | "
+                         f"{_fmt(max_over_runs(sm.saturated_pct), 1.0, '%', False)} | {lim_text} |")
     return lines + [""]
 
 

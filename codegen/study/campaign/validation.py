@@ -55,17 +55,24 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from codegen.study.closedloop import ArxPlant, PhysicalPlant, configured_controller_name, make_controllers
-from codegen.study.compare import (BatchResult, CompareError, Scenario, _run_links, _stack_links, _zero_net, check_options,
-                      make_scenario, step_metrics)
 from codegen.base.config import Config
 from codegen.network.links import realise
+from codegen.study.batch_loop import BatchResult, run_links, stack_links, zero_network
 from codegen.study.campaign.spread import spread_plants
+from codegen.study.closedloop import configured_controller_name, make_controllers
+from codegen.study.compare import CompareError, Scenario, check_options, make_scenario, step_metrics
+from codegen.study.plants import ArxPlant, PhysicalPlant
 
 __all__ = [
     "TAIL_SHARE",
     "TAIL_LIMIT_SHARE",
     "ValidationScenario",
+    "Geometry",
+    "geometry",
+    "error_samples",
+    "segment_metrics",
+    "mean_over_runs",
+    "max_over_runs",
     "ScenarioMetrics",
     "PlantRun",
     "Validation",
@@ -116,7 +123,7 @@ def validation_scenarios(cfg: Config) -> tuple[ValidationScenario, ...]:
 
 
 @dataclass(frozen=True)
-class _Geometry:
+class Geometry:
     """Setpoint segments of a built scenario: bounds, where the change is complete, its size."""
 
     segments: tuple[tuple[int, int, float], ...]
@@ -124,16 +131,32 @@ class _Geometry:
     delta: tuple[float, ...]
 
 
-def _geometry(scen: Scenario, y0: float) -> _Geometry:
+def geometry(scen: Scenario, y0: float) -> Geometry:
+    """The :class:`Geometry` of ``scen`` started from ``y0``.
+
+    Parameters
+    ----------
+    scen : Scenario
+    y0 : float
+        Output before the first segment (its setpoint change is measured from it).
+
+    Returns
+    -------
+    Geometry
+        ``change_at``: the first sample of each segment at its target (the
+        segment's start when it never is); ``delta``: target minus the
+        setpoint before the segment.
+    """
     change_at, delta = [], []
     for a, b, target in scen.segments:
         hit = np.flatnonzero(scen.r[a:b] == target)
         change_at.append(a + int(hit[0]) if hit.size else a)
         delta.append(float(target) - (float(scen.r[a - 1]) if a > 0 else float(y0)))
-    return _Geometry(scen.segments, tuple(change_at), tuple(delta))
+    return Geometry(scen.segments, tuple(change_at), tuple(delta))
 
 
-def _error_samples(cfg: Config) -> int | None:
+def error_samples(cfg: Config) -> int | None:
+    """``requirements.error_time`` in samples (rounded), None when it is not finite (no error check)."""
     t = cfg.requirements.error_time
     return None if not math.isfinite(t) else int(round(t / cfg.T))
 
@@ -152,9 +175,9 @@ def check_validation(cfg: Config, design: Config | None = None) -> None:
     if design is not None and design.T != cfg.T:
         raise CompareError(f"{design.source}: sampling.T = {design.T!r} differs from "
                            f"{cfg.source}: sampling.T = {cfg.T!r}")
-    n_err = _error_samples(cfg)
+    n_err = error_samples(cfg)
     for vs in validation_scenarios(cfg):
-        geo = _geometry(vs.build(cfg.T, 0.0), 0.0)
+        geo = geometry(vs.build(cfg.T, 0.0), 0.0)
         for (a, b, _), at in zip(geo.segments, geo.change_at):
             if n_err is not None and at + n_err >= b:
                 raise CompareError(
@@ -231,9 +254,28 @@ class Validation:
     example: dict[str, BatchResult]  # nominal plant, first seed, example_scenario
 
 
-def _metrics(scen: Scenario, geo: _Geometry, y: np.ndarray, u: np.ndarray, n_err: int | None,
-             limits: tuple[float, float]):
-    """Per-run metrics of one scenario; y and u are (runs, n)."""
+def segment_metrics(scen: Scenario, geo: Geometry, y: np.ndarray, u: np.ndarray, n_err: int | None,
+                    limits: tuple[float, float]):
+    """Per-run metrics of one scenario (see the module docstring).
+
+    Parameters
+    ----------
+    scen : Scenario
+    geo : Geometry
+        Of ``scen`` (:func:`geometry`).
+    y, u : ndarray, shape (runs, n)
+        Plant output and the sent voltage.
+    n_err : int or None
+        :func:`error_samples`.
+    limits : (float, float)
+        The actuator's voltage limits.
+
+    Returns
+    -------
+    tuple
+        ``(rise, overshoot, settling, error)``, each (runs, segments), then
+        ``saturated`` [%] and ``stable`` (bool), each (runs,).
+    """
     runs, T = y.shape[0], scen.T
     m = len(geo.segments)
     rise, over, settle, err = (np.full((runs, m), math.nan) for _ in range(4))
@@ -256,20 +298,13 @@ def _metrics(scen: Scenario, geo: _Geometry, y: np.ndarray, u: np.ndarray, n_err
     return rise, over, settle, err, sat, stable
 
 
-def _column(res: BatchResult, c: int) -> BatchResult:
-    r = res.r[c:c + 1].copy() if np.ndim(res.r) == 2 else res.r
-    return BatchResult(r=r, y=res.y[c:c + 1].copy(), u=res.u[c:c + 1].copy(),
-                       u_applied=res.u_applied[c:c + 1].copy(), tau=res.tau[c:c + 1].copy(),
-                       fresh=res.fresh[c:c + 1].copy(), d_hat=res.d_hat[c:c + 1].copy())
-
-
 def _run_plant(label: str, plant, y0: float, u0: float, ctrls: dict, names: Sequence[str],
                scenarios: Sequence[ValidationScenario], cfg: Config, seeds: Sequence[int],
                limits: tuple[float, float], tick: Callable[[], None], example: str | None = None):
     """Every scenario of every controller in ``names`` on one plant; the example runs when asked."""
-    T, n_err, runs = cfg.T, _error_samples(cfg), len(seeds)
+    T, n_err, runs = cfg.T, error_samples(cfg), len(seeds)
     built = [sc.build(T, y0) for sc in scenarios]
-    geos = [_geometry(b, y0) for b in built]
+    geos = [geometry(b, y0) for b in built]
     store = {name: [None] * len(scenarios) for name in names}
     arrays = {name: {} for name in names}
     examples: dict[str, BatchResult] = {}
@@ -283,22 +318,22 @@ def _run_plant(label: str, plant, y0: float, u0: float, ctrls: dict, names: Sequ
             nets = [realise(cfg.network, n, seed=s) for s in part]
             cols = [(j, i) for j in group for i in range(len(part))]  # scenario-major
             r2 = np.ascontiguousarray(np.stack([built[j].r for j, _ in cols], axis=1))
-            links = _stack_links([nets[i] for _, i in cols])
+            links = stack_links([nets[i] for _, i in cols])
             zero = None
             for name in names:
                 if name == "pi_no_delay":
                     if zero is None:
-                        zero = _stack_links([_zero_net(n)] * len(cols))
+                        zero = stack_links([zero_network(n)] * len(cols))
                     use = zero
                 else:
                     use = links
-                res = _run_links(plant, ctrls[name], use, r2, u0, y0)
+                res = run_links(plant.batch(len(cols)), ctrls[name], use, r2, u0, y0)
                 for gi, j in enumerate(group):
                     sl = slice(gi * len(part), (gi + 1) * len(part))
-                    got = _metrics(built[j], geos[j], res.y[sl], res.u[sl], n_err, limits)
+                    got = segment_metrics(built[j], geos[j], res.y[sl], res.u[sl], n_err, limits)
                     arrays[name].setdefault(j, []).append(got)
                     if example is not None and scenarios[j].name == example and start == 0:
-                        examples[name] = _column(res, gi * len(part))
+                        examples[name] = res.column(gi * len(part))
                 tick()
     for name in names:
         for j, sc in enumerate(scenarios):
@@ -468,12 +503,13 @@ def _num(x: float) -> str:
     return "nan" if math.isnan(x) else ("inf" if math.isinf(x) and x > 0 else repr(float(x)))
 
 
-def _mean(v: np.ndarray) -> float:
-    """Mean over runs; NaN when a run lacks the value (a never-settled run fails, not drops out)."""
+def mean_over_runs(v: np.ndarray) -> float:
+    """Mean over runs; NaN when a run lacks the value (a never-settled run fails, not drops out) or there is none."""
     return float(np.mean(v)) if v.size else math.nan
 
 
-def _max(v: np.ndarray) -> float:
+def max_over_runs(v: np.ndarray) -> float:
+    """Largest over runs; NaN when a run lacks the value or there is none."""
     return math.nan if (v.size == 0 or np.any(np.isnan(v))) else float(np.max(v))
 
 
@@ -502,8 +538,8 @@ def validation_csv(val: Validation) -> str:
                 rise, over, settle, err = (a[:, j] for a in (sm.rise_time_s, sm.overshoot_pct,
                                                                sm.settling_time_s, sm.error_pct))
                 w.writerow([pr.plant, pr.controller, sm.scenario.name, str(j + 1), _num(sm.delta[j]),
-                            str(len(pr.seeds)), _num(_mean(rise)), str(int(np.count_nonzero(np.isfinite(rise)))),
-                            _num(_mean(over)), _num(_max(over)), _num(_mean(settle)), _num(_max(settle)),
-                            str(int(np.count_nonzero(np.isfinite(settle)))), _num(_mean(err)), _num(_max(err)),
-                            _num(_max(sm.saturated_pct)), str(int(np.count_nonzero(~sm.stable)))])
+                            str(len(pr.seeds)), _num(mean_over_runs(rise)), str(int(np.count_nonzero(np.isfinite(rise)))),
+                            _num(mean_over_runs(over)), _num(max_over_runs(over)), _num(mean_over_runs(settle)), _num(max_over_runs(settle)),
+                            str(int(np.count_nonzero(np.isfinite(settle)))), _num(mean_over_runs(err)), _num(max_over_runs(err)),
+                            _num(max_over_runs(sm.saturated_pct)), str(int(np.count_nonzero(~sm.stable)))])
     return out.getvalue()
