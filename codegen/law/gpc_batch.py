@@ -14,8 +14,11 @@ generated C's instance struct (the state is kept under the C's field
 names, in the C's ring layouts), which is what makes it the batched twin of
 ``verify.sil.batched`` (tested against the scalar controller and the C).
 
-The reset is the scalar controller's own (run on a copy, then broadcast),
-so the fallback rules have one implementation.
+The reset is the scalar controller's own (run on a copy for each distinct
+start, then broadcast), so the fallback rules have one implementation; each
+instance may start from its own (u0, y0). :class:`BatchDelayWindow`, the
+delay window over instances, is shared with the Smith predictor's array form
+(:mod:`codegen.law.baselines`).
 """
 
 from __future__ import annotations
