@@ -39,13 +39,12 @@ import time
 from collections import Counter
 from pathlib import Path
 
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from codegen.emit.build import render_files  # noqa: E402
 from codegen.base.config import load_config  # noqa: E402
-from verify.targets import arm, pil
+from verify.targets import expected, pil, runner_io
 from verify.binding.cbuild import build_module  # noqa: E402
 from verify.binding.numeric import codec_of  # noqa: E402
 from verify.targets.pil import build as pbuild  # noqa: E402
@@ -86,7 +85,7 @@ def _record(cfg, method: str, numeric_type: str, c_dir: Path, build_root: Path, 
     vectors = {"y": run.y_in[:k], "tau": run.tau[:k], "new": run.new[:k], "r": run.r_in[:k]}
     codec = codec_of(twin)
     reset = {"u0": codec.u_arg(cfg.model.u0), "y0": codec.y_arg(cfg.model.y0)}
-    want = arm.twin_outputs(make_twin(cfg, method, numeric_type), **vectors, **reset, state=True)
+    want = expected.twin_outputs(make_twin(cfg, method, numeric_type), **vectors, **reset, state=True)
     return run, vectors, reset, want
 
 
@@ -112,7 +111,7 @@ def _functions(elf: Path) -> tuple[list[int], list[tuple[int, int, str]]]:
 def _profile(build: pil.PilBuild, vectors: dict, reset: dict, work: Path, real: str) -> tuple[Counter, Counter, int]:
     """Instructions per function (and calls) over PROFILE_STEPS steps, from a single-step exec trace."""
     short = {k: v[:PROFILE_STEPS] for k, v in vectors.items()}
-    stim = arm.encode_stimulus(**short, **reset, real=real, state=False)  # the recorded arrays carry the word
+    stim = runner_io.encode_stimulus(**short, **reset, real=real, state=False)  # the recorded arrays carry the word
     log = work / f"exec-{build.target.name}-{real}.log"
     pil.run_image(build, stim, work_dir=work, extra_args=("-singlestep", "-d", "exec,nochain", "-D", str(log)))
     pcs = [int(m.group(1), 16) for m in re.finditer(r"Trace [^\[]*\[[0-9a-f]+/([0-9a-f]+)/", log.read_text())]
@@ -166,13 +165,13 @@ def main(argv: list[str] | None = None) -> int:
         for target, nt in RUNS:
             _, vectors, reset, want = rec[nt]
             r = pil.run_pil_measured(dirs[nt], prefix, target, **vectors, **reset, real=nt, work_dir=work)
-            msg = arm.first_mismatch(r.outputs, want, names=(target, "twin"))
+            msg = expected.first_mismatch(r.outputs, want, names=(target, "twin"))
             rows[target, nt] = (r, msg)
         target, nt, flags = PLAIN_PRODUCT
         _, vectors, reset, want = rec[nt]
         plain = pil.run_pil_measured(dirs[nt], prefix, target, **vectors, **reset, real=nt, work_dir=work,
                                      extra_flags=flags)
-        plain_msg = arm.first_mismatch(plain.outputs, want, names=(target, "twin"))
+        plain_msg = expected.first_mismatch(plain.outputs, want, names=(target, "twin"))
         print()
         print(f"Instructions per step of {prefix} ({method}, {Path(ns.config).name}; arm-none-eabi-gcc "
               f"{' '.join(pbuild.PIL_OPT_FLAGS)}; qemu-system-arm TCG plugin: instructions, not cycles)")

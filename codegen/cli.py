@@ -54,8 +54,12 @@ def cmd_design(args) -> int:
     from codegen.base.files import check_output, write_text_atomic
 
     check_output(args.out, folder=False)
+    from codegen.design.step_check import design_rise_warning
+
     design = build_design(cfg)
-    _warn_slow_design(cfg)
+    slow = design_rise_warning(cfg)  # after the design succeeded: an unstable one is the error, alone
+    if slow:
+        warn(slow)
     write_text_atomic(args.out, design_to_json(design))
     worst = max(design.delays, key=lambda r: r.spectral_radius)
     print(f"wrote {args.out}: {len(design.delays)} delays d = {design.d_min}..{design.d_max}, "
@@ -105,14 +109,6 @@ def cmd_identify(args) -> int:
     write_text_atomic(out, identified_config_text(cfg, result))
     print(f"wrote {out}")
     return EXIT_OK
-
-
-def _warn_slow_design(cfg, label: str = "") -> None:
-    from codegen.study.campaign.requirements import design_rise_warning
-
-    msg = design_rise_warning(cfg)
-    if msg:
-        warn(f"{label}{msg}")
 
 
 class _Progress:
@@ -307,24 +303,14 @@ def cmd_build(args) -> int:
         print(f"{args.out} is up to date")
         return EXIT_OK
     check_output(args.out, folder=True)
-    paths = build(cfg, args.out, all_variants=args.all)
-    _warn_slow_design(cfg)  # after the design succeeded: an unstable one is the error, alone
-    for path in paths:
+    res = build(cfg, args.out, all_variants=args.all)
+    for msg in res.warnings:
+        warn(msg)
+    for path in res.paths:
         print(f"wrote {path}")
-    _print_fixed_formats(cfg, args.all)
+    for line in res.fixed_derivation:
+        print(f"fixed point {line}")
     return EXIT_OK
-
-
-def _print_fixed_formats(cfg, all_variants: bool) -> None:
-    """The derivation of every fixed-point variant's formats (also in its .c header comment)."""
-    from codegen.emit.build import typed_variants
-    from codegen.design.methods import design_method
-    from codegen.design.fixed_formats import fixed_design
-
-    for method, prefix, nt in typed_variants(cfg, all_variants):
-        if nt == "fixed":
-            for line in fixed_design(cfg, design_method(cfg, method, check=False, analyse=False).table).derivation:
-                print(f"fixed point {prefix}: {line}")
 
 
 def cmd_a2l(args) -> int:

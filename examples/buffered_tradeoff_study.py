@@ -12,14 +12,14 @@ voltage limit.
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import numpy as np
 from scipy.signal import lfilter
 
 from codegen.study.closedloop import PhysicalPlant
-from codegen.study.compare import make_scenario, run_batch, step_metrics
+from codegen.study.compare import make_scenario, run_batch
+from codegen.design.step_check import step_metrics
 from codegen.base.config import load_config
 from codegen.design.methods import design_method
 from codegen.law.gpc import gpc_controller

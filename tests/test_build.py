@@ -122,7 +122,7 @@ def test_variants_are_named_after_the_method():
 
 def test_build_then_check_is_clean_and_a_one_character_change_shows(tmp_path):
     out = tmp_path / "gen"
-    written = build(_cfg(), out, analyse=False)
+    written = build(_cfg(), out, analyse=False).paths
     assert [p.name for p in written] == ["clutch_gpc.h", "clutch_gpc.c", "clutch_gpc_tables.h",
                                          "clutch_gpc_tables.c", "MISRA_DEVIATIONS.md"]
     assert check(_cfg(), out, analyse=False) == ""

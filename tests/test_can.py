@@ -10,7 +10,6 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from codegen.network import can_bounds as can
 from codegen.base.canspec import CanError, CanMessage, CanSpec, frame_bits, transmission_time
 from codegen.base.can_table import default_can_spec, load_dbc, parse_can_table
 from codegen.network.can_bounds import (

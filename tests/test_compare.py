@@ -30,8 +30,8 @@ from codegen.study.compare import (
     metrics_markdown,
     run_batch,
     run_metrics,
-    step_metrics,
 )
+from codegen.design.step_check import step_metrics
 from codegen.base.config import ModelSpec, config_to_toml, load_config
 from codegen.law.gpc import GpcController
 from codegen.design.methods import design_method

@@ -14,7 +14,6 @@ from hypothesis import strategies as st
 
 from codegen.base.config import load_config
 from codegen.design.methods import (
-    METHODS,
     PAPER_METHODS,
     average_delay,
     b_tilde,

@@ -26,7 +26,6 @@ from codegen.design.margins import margins_reference
 from codegen.base.config import GpcSpec, load_config
 from codegen.design.design_json import build_design, design_to_dict, design_to_json
 from codegen.design.gpc import (
-    DelayDesign,
     DesignError,
     characteristic_polynomial,
     closed_loop_arx,

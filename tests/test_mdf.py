@@ -7,7 +7,6 @@ import shutil
 from pathlib import Path
 
 import numpy as np
-import pytest
 from asammdf import MDF
 
 from codegen.cli import main

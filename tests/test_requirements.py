@@ -16,13 +16,13 @@ from codegen.base.config import RequirementsSpec, config_to_toml, load_config
 from codegen.study.campaign.requirements import (
     out_of_reach,
     REQUIREMENTS,
-    design_rise_warning,
     failure_message,
     judge,
     requirements_markdown,
     summary_line,
     verdict_markdown,
 )
+from codegen.design.step_check import design_rise_warning
 from codegen.study.campaign.validation import validate
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import difflib
+from dataclasses import dataclass
 from pathlib import Path
 
 from codegen.base.config import Config
 from codegen.design.methods import MethodDesign, design_method
+from codegen.design.step_check import design_rise_warning
 from codegen.emit.deviations import RECORD_NAME
 from codegen.base.errors import in_config
 from codegen.base.files import write_files_atomic
@@ -14,7 +16,7 @@ from codegen.emit.context import (VARIANT_SUFFIXES, VariantDesign, render_contex
                                   render_variant)
 from codegen.base.cnames import RenderError
 
-__all__ = ["GENERATED_MARK", "RECORD_NAME", "FIXED_SUFFIX", "variants", "typed_variants", "variant_design",
+__all__ = ["BuildResult", "GENERATED_MARK", "RECORD_NAME", "FIXED_SUFFIX", "variants", "typed_variants", "variant_design",
            "variant_context", "render_files", "render_all", "render_output", "build", "check"]
 
 # Every generated file starts with a comment holding this text.
@@ -168,20 +170,42 @@ def render_output(cfg: Config, all_variants: bool = False, *, analyse: bool = Tr
     the variants of this build; it names a variant's files by file name only,
     so it stays valid wherever the folder is copied.
     """
-    rendered = _render_variants(cfg, all_variants, analyse, numeric_type, unroll)
+    return _with_record(_render_variants(cfg, all_variants, analyse, numeric_type, unroll))
+
+
+def _with_record(rendered: list[tuple[dict, dict[str, str]]]) -> dict[str, str]:
+    """The variants' files, then the MISRA deviation record of them all."""
     out = _merge(rendered)
     out[RECORD_NAME] = render_deviation_record(rendered)
     return out
 
 
+@dataclass(frozen=True)
+class BuildResult:
+    """What :func:`build` wrote and what it has to say.
+
+    Attributes
+    ----------
+    paths : list of Path
+        The files written, in order.
+    warnings : tuple of str
+        One line each (a design that rises slower than ``requirements.rise_time_max`` on its model).
+    fixed_derivation : tuple of str
+        Each fixed-point variant's format derivation, ``"<prefix>: <line>"`` (also in its .c header comment).
+    """
+
+    paths: list[Path]
+    warnings: tuple[str, ...]
+    fixed_derivation: tuple[str, ...]
+
+
 def build(cfg: Config, out_dir: Path | str, all_variants: bool = False, *,
-          analyse: bool = True) -> list[Path]:
-    """Render everything in memory (:func:`render_output`), then write all files or none.
+          analyse: bool = True) -> BuildResult:
+    """Render everything in memory (as :func:`render_output`), then write all files or none.
 
     Returns
     -------
-    list of Path
-        The files written, in order.
+    BuildResult
 
     Raises
     ------
@@ -191,9 +215,14 @@ def build(cfg: Config, out_dir: Path | str, all_variants: bool = False, *,
         When a file cannot be written: no existing file is replaced.
     """
     out_dir = Path(out_dir)
-    files = {out_dir / name: text for name, text in render_output(cfg, all_variants, analyse=analyse).items()}
+    rendered = _render_variants(cfg, all_variants, analyse, None, None)
+    files = {out_dir / name: text for name, text in _with_record(rendered).items()}
     write_files_atomic(files)
-    return list(files)
+    # After the design succeeded: an unstable one is the error, alone.
+    slow = design_rise_warning(cfg)
+    derivation = tuple(f"{ctx['prefix']}: {line}" for ctx, _ in rendered if ctx["numeric_type"] == "fixed"
+                       for line in ctx["fixed_derivation"])
+    return BuildResult(paths=list(files), warnings=(slow,) if slow else (), fixed_derivation=derivation)
 
 
 def check(cfg: Config, out_dir: Path | str, all_variants: bool = False, *, analyse: bool = True) -> str:

@@ -9,13 +9,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
-import control
 import numpy as np
 
 from codegen.base.config import Config
 from codegen.base.errors import CodegenError
 from codegen.base.limits import check_flag, check_run_samples
 from codegen.design.methods import design_method
+from codegen.design.step_check import step_metrics
 from codegen.law.gpc import GpcController
 from codegen.network.links import Realisation, realise
 from codegen.study.batch_loop import BatchResult, run_links, stack_links, zero_network
@@ -32,7 +32,6 @@ __all__ = [
     "CaseResult",
     "Comparison",
     "make_scenario",
-    "step_metrics",
     "run_metrics",
     "run_batch",
     "check_options",
@@ -125,27 +124,6 @@ def make_scenario(kind: str, step: float, duration: float, T: float, y0: float =
 
 # --- metrics ----------------------------------------------------------------
 
-def step_metrics(y: np.ndarray, target: float, T: float) -> tuple[float, float, float]:
-    """(10–90 % rise time [s], overshoot [%], 2 % settling time [s]) of one response.
-
-    Taken with :func:`control.step_info` on ``y − y[0]`` with the final
-    value ``target − y[0]``, time from 0 at ``y[0]``. A response that never
-    reaches 90 % has no rise or settling time (NaN) and no overshoot; one
-    still outside the 2 % band at its last sample has no settling time;
-    a non-finite response has none of the three.
-    """
-    y = np.asarray(y, dtype=float)
-    yf = float(target) - float(y[0])
-    if not (np.all(np.isfinite(y)) and math.isfinite(yf)) or yf == 0.0:
-        return math.nan, math.nan, math.nan
-    rel = y - y[0]
-    # step_info indexes the first 90 % crossing without checking that one exists.
-    if not np.any(math.copysign(1.0, yf) * (rel - 0.9 * yf) >= 0):
-        return math.nan, 0.0, math.nan
-    # Time in samples, scaled afterwards: equal sample counts give equal times
-    # (differences of k·T would not, in the last bits).
-    info = control.step_info(rel, timepts=np.arange(y.size, dtype=float), final_output=yf)
-    return float(info["RiseTime"]) * T, float(info["Overshoot"]), float(info["SettlingTime"]) * T
 
 
 def run_metrics(y: np.ndarray, u: np.ndarray, scenario: Scenario, u0: float, u_min: float,

@@ -64,8 +64,14 @@ def run_compare(cfg: Config, identified: Config | None, identified_file: Path, o
     controllers for the physical simulator (None: skipped). ``runs`` and ``scenario`` as
     :func:`codegen.study.compare.check_options` returns them.
     """
-    from codegen.study.campaign.requirements import (design_rise_warning, evaluate, failure_message,
-                                                     requirements_files, summary_line, verdict_markdown)
+    from codegen.design.step_check import design_rise_warning
+    from codegen.study.campaign.requirements import (
+        evaluate,
+        failure_message,
+        requirements_files,
+        summary_line,
+        verdict_markdown,
+    )
     from codegen.study.campaign.validation import check_validation
     from codegen.study.compare import compare, comparison_files, summary_text
 

@@ -67,7 +67,6 @@ __all__ = [
     "summary_line",
     "failure_message",
     "requirements_files",
-    "design_rise_warning",
 ]
 
 PASS, FAIL, NOT_CHECKED, NOT_RUN = "pass", "fail", "not checked", "not run"
@@ -464,42 +463,5 @@ def requirements_files(rep: RequirementsReport, out_dir: Path | str) -> dict[Pat
 
 # --- the slow-design warning ---------------------------------------------------------
 
-_WARN_SAMPLES = 5000  # the design model's step is simulated this long (plus the row's delay)
 
 
-def design_rise_warning(cfg: Config) -> str | None:
-    """One line when the configured GPC rises slower than ``requirements.rise_time_max`` on its own model.
-
-    The first row of ``cfg.codegen.method``'s table, on its design model
-    (the model's A and the method's B, the row's delay), without network,
-    in closed loop (:func:`codegen.design.gpc.closed_loop_arx`) for a unit step
-    from rest; its 10–90 % rise time against the bound. None when it is
-    fast enough or the bound is inf.
-    """
-    from codegen.study.compare import step_metrics
-    from codegen.design.methods import design_method
-    from codegen.design.gpc import closed_loop_arx
-
-    bound = cfg.requirements.rise_time_max
-    if not math.isfinite(bound):
-        return None
-    md = design_method(cfg, cfg.codegen.method, check=False, analyse=False)
-    row = md.rows[0]
-    n = _WARN_SAMPLES + int(row.d)
-    with np.errstate(all="ignore"):
-        y, _ = closed_loop_arx(cfg.model.A, md.B, row.d, row, 1.0, n, u0=0.0, y0=0.0)
-    rise, _, _ = step_metrics(y, 1.0, cfg.T)
-    if rise <= bound:
-        return None
-    g = cfg.gpc
-    what = (f"nominal rise {rise * 1e3:.3g} ms" if math.isfinite(rise)
-            else f"nominal step never reaches 90 % within {n * cfg.T:g} s")
-    if g.horizon_rule == "paper":
-        rule = f'horizon_rule = "paper" (hc = {g.hc}, hp = d + {g.hp_after_delay})'
-        hint = 'try horizon_rule = "free" with a longer hp_after_delay'
-    else:
-        rule = f'horizon_rule = "free" (hc = {g.hc}, hi = d + {g.hi_after_delay}, hp = d + {g.hp_after_delay})'
-        hint = "try a longer hp_after_delay or a smaller lambda"
-    verb = "exceeds" if math.isfinite(rise) else "misses"
-    return (f"gpc: {what} on the design model {verb} requirements.rise_time_max = {bound * 1e3:g} ms "
-            f"with {rule}; {hint}")

@@ -23,7 +23,7 @@ in :func:`codegen.study.compare.compare`; the scenarios of one length run as one
 batch (one column per scenario and seed).
 
 Per run and setpoint segment: 10–90 % rise, overshoot and 2 % settling time
-(:func:`codegen.study.compare.step_metrics`), and |r − y| ``requirements.error_time``
+(:func:`codegen.design.step_check.step_metrics`), and |r − y| ``requirements.error_time``
 after the setpoint change, in % of the change (for the ramp the change is
 complete when r reaches its final value). Per run: the share of samples with
 the sent voltage at an actuator limit, and whether the run is *stable*:
@@ -60,7 +60,8 @@ from codegen.network.links import realise
 from codegen.study.batch_loop import BatchResult, run_links, stack_links, zero_network
 from codegen.study.campaign.spread import spread_plants
 from codegen.study.closedloop import configured_controller_name, make_controllers
-from codegen.study.compare import CompareError, Scenario, check_options, make_scenario, step_metrics
+from codegen.study.compare import CompareError, Scenario, check_options, make_scenario
+from codegen.design.step_check import step_metrics
 from codegen.study.plants import ArxPlant, PhysicalPlant
 
 __all__ = [
