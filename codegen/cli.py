@@ -12,7 +12,7 @@ from codegen import __version__
 from codegen.base.config import DEFAULT_CONFIG, identified_path, load_config
 from codegen.base.errors import CodegenError
 
-__all__ = ["COMMAND_GROUP", "EXIT_FAIL", "EXIT_OK", "EXIT_USAGE", "load", "main", "warn"]
+__all__ = ["COMMAND_GROUP", "EXIT_FAIL", "EXIT_OK", "EXIT_USAGE", "flags_markdown", "load", "main", "warn"]
 
 # Entry-point group through which a package adds subcommands: each entry is a function
 # register(add), add(name, func, help) -> argparse parser, as the built-in commands use.
@@ -372,17 +372,17 @@ def _parser() -> argparse.ArgumentParser:
 def _add_design_commands(add) -> None:
     """design, simulate, identify: the model and the design."""
     p = add("design", cmd_design, "design the GPC for every delay and write design.json")
-    p.add_argument("--out", type=Path, default=Path("design.json"), help="output file (default: design.json)")
+    p.add_argument("--out", type=Path, default=Path("design.json"), metavar="FILE", help="output file (default: design.json)")
 
     p = add("simulate", cmd_simulate, "run an open-loop experiment on the valve-clutch simulator")
-    p.add_argument("--out", type=Path, default=Path("simulate_out"), help="output folder (default: simulate_out)")
+    p.add_argument("--out", type=Path, default=Path("simulate_out"), metavar="DIR", help="output folder (default: simulate_out)")
     p.add_argument("--input", choices=("step", "prbs", "csv"), default=None,
                    help="override simulate.input of the config")
-    p.add_argument("--csv", type=Path, default=None,
+    p.add_argument("--csv", type=Path, default=None, metavar="FILE",
                    help="CSV of t and voltage or current (see simulate.csv_signal)")
 
     p = add("identify", cmd_identify, "identify an ARX model from a PRBS run and write a design config")
-    p.add_argument("--out", type=Path, default=None,
+    p.add_argument("--out", type=Path, default=None, metavar="FILE",
                    help="config to write (default: compare.identified_config of --config, relative to its "
                         "folder, else <config>_identified.toml beside it)")
 
@@ -390,10 +390,10 @@ def _add_design_commands(add) -> None:
 def _add_study_commands(add) -> None:
     """compare, campaign, tune: the closed loops on the simulator."""
     p = add("compare", cmd_compare, "compare the controllers in closed loop over the network (Figs 6-8)")
-    p.add_argument("--runs", default=None, help="Monte Carlo runs (network seeds); default: compare.runs")
-    p.add_argument("--out", type=Path, default=Path("compare_out"), help="output folder (default: compare_out)")
-    p.add_argument("--scenario", default=None, help="step, ramp or sequence; default: compare.scenario")
-    p.add_argument("--identified", type=Path, default=None,
+    p.add_argument("--runs", default=None, metavar="N", help="Monte Carlo runs (network seeds); default: compare.runs")
+    p.add_argument("--out", type=Path, default=Path("compare_out"), metavar="DIR", help="output folder (default: compare_out)")
+    p.add_argument("--scenario", default=None, metavar="NAME", help="step, ramp or sequence; default: compare.scenario")
+    p.add_argument("--identified", type=Path, default=None, metavar="FILE",
                    help="identified design for the physical simulator (default: compare.identified_config, "
                         "else <config>_identified.toml)")
     p.add_argument("--mdf", action="store_true",
@@ -404,8 +404,8 @@ def _add_study_commands(add) -> None:
 
     p = add("campaign", cmd_campaign, "run a robustness campaign (parameter draws x network cases x design "
                                        "variants x scenarios) on the physical simulator, in chunks, locally or on Dask")
-    p.add_argument("--spec", type=Path, required=True, metavar="FILE.toml", help="campaign spec (see README)")
-    p.add_argument("--out", type=Path, default=Path("campaign_out"), help="output folder (default: campaign_out)")
+    p.add_argument("--spec", type=Path, required=True, metavar="FILE.toml", help="campaign spec (see docs/campaigns.md)")
+    p.add_argument("--out", type=Path, default=Path("campaign_out"), metavar="DIR", help="output folder (default: campaign_out)")
     p.add_argument("--executor", choices=("local", "dask"), default="local",
                    help="local processes (default) or dask.distributed")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -418,10 +418,10 @@ def _add_study_commands(add) -> None:
 
     p = add("tune", cmd_tune, "search the buffered GPC's horizons, lambda, T-filter and buffer delay on the "
                                "physical simulator against the requirements; write the tuned config")
-    p.add_argument("--identified", type=Path, default=None,
+    p.add_argument("--identified", type=Path, default=None, metavar="FILE",
                    help="identified design the candidates start from (default: compare.identified_config, "
                         "else <config>_identified.toml)")
-    p.add_argument("--out", type=Path, default=None,
+    p.add_argument("--out", type=Path, default=None, metavar="FILE",
                    help="tuned config to write (default: the identified config itself)")
 
 
@@ -430,15 +430,15 @@ def _add_code_commands(add) -> None:
     add("can-bound", cmd_can_bound, "print the CAN delay bounds (eq. 12 and RTA) and the d_M they imply")
 
     p = add("can-c", cmd_can_c, "generate the pack/unpack C of the loop's CAN frames from the DBC (cantools)")
-    p.add_argument("--dbc", type=Path, default=None,
+    p.add_argument("--dbc", type=Path, default=None, metavar="FILE",
                    help="DBC file (default: can.dbc of --config, else configs/dq250.dbc)")
-    p.add_argument("--out", type=Path, default=Path("examples/ecu_task/can"),
+    p.add_argument("--out", type=Path, default=Path("examples/ecu_task/can"), metavar="DIR",
                    help="output folder (default: examples/ecu_task/can)")
     p.add_argument("--check", action="store_true",
                    help="write nothing; exit 1 with a unified diff when the output folder differs")
 
     p = add("build", cmd_build, "generate the controller C (header, step, gain tables) from the design")
-    p.add_argument("--out", type=Path, default=Path("generated_c"), help="output folder (default: generated_c)")
+    p.add_argument("--out", type=Path, default=Path("generated_c"), metavar="DIR", help="output folder (default: generated_c)")
     p.add_argument("--all", action="store_true",
                    help="emit every delay method side by side as <prefix>_gs, _avg, _id, _buf, and the "
                         "config's method in fixed point as <prefix>_fx")
@@ -459,6 +459,40 @@ def _add_code_commands(add) -> None:
     p.add_argument("--outputs", default=None, metavar="PATH",
                    help="C path of the step's outputs, e.g. task.last; '' leaves them out (default: as --instance "
                         "for <prefix>_out_t, else task.last)")
+
+
+def flags_markdown() -> str:
+    """The flag reference of every command, as Markdown tables (docs/commands.md holds it, checked by a test).
+
+    Taken from the parser itself, the verifier's commands included, so the reference cannot drift from
+    ``--help``.
+    """
+    parser = _parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    out = []
+    for name, cmd in sub.choices.items():
+        rows = [_flag_row(a) for a in cmd._actions if not isinstance(a, argparse._HelpAction) and a.dest != "config"]
+        out.append(f"### `codegen {name}` {{#{name}}}\n\n{cmd.description}\n")
+        if rows:
+            out.append("| flag | meaning |\n| --- | --- |\n" + "".join(f"| {f} | {h} |\n" for f, h in rows))
+    return "\n".join(out)
+
+
+def _flag_row(action: argparse.Action) -> tuple[str, str]:
+    if action.choices:
+        value = "|".join(str(c) for c in action.choices)
+    elif action.metavar:
+        value = action.metavar
+    else:
+        value = action.dest.upper()
+    if not action.option_strings:  # a positional argument
+        flag = f"`{value}`"
+    elif action.nargs == 0:  # a switch
+        flag = f"`{action.option_strings[0]}`"
+    else:
+        flag = f"`{action.option_strings[0]} {value}`"
+    text = " ".join((action.help or "").split())
+    return flag, text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
 
 
 def main(argv: list[str] | None = None) -> int:

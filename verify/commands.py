@@ -84,9 +84,9 @@ def _verify_image(args, cfg) -> int:
 def register(add) -> None:
     """Add `codegen verify` to the command line (``add`` as in :mod:`codegen.cli`)."""
     p = add("verify", cmd_verify, "verify the generated C bit for bit against the design in closed loop")
-    p.add_argument("--c-dir", type=Path, default=Path("generated_c"),
+    p.add_argument("--c-dir", type=Path, default=Path("generated_c"), metavar="DIR",
                    help="folder of the generated C to verify (default: generated_c)")
-    p.add_argument("--out", type=Path, default=Path("verify_report"),
+    p.add_argument("--out", type=Path, default=Path("verify_report"), metavar="DIR",
                    help="report folder (default: verify_report)")
     p.add_argument("--arm", choices=("auto", "require", "off"), default="auto",
                    help="replay on ARM under qemu-arm: when installed (default), required, or not at all")
