@@ -1,7 +1,7 @@
 """The upper bound of every size a config, flag or input file can set, checked before any work.
 
-Each bound comes from what the ECU or the machine can hold (see the README's
-"Limits" table, which :func:`limits_markdown` renders): the gain table must
+Each bound comes from what the ECU or the machine can hold (see the "Limits" table
+of docs/configuration.md, which :func:`limits_markdown` renders): the gain table must
 fit a calibration sector, a run's arrays must fit in memory, a design must
 finish in seconds. Over a bound is the usual one-line error naming the field.
 """
@@ -185,7 +185,7 @@ def _samples(where: str, key: str, duration: float, T: float, name: str) -> None
 
 
 def limits_markdown() -> str:
-    """The README's "Limits" table."""
+    """The "Limits" table of docs/configuration.md."""
     rows = ["| what | limit | why |", "| --- | --- | --- |"]
     for lim in LIMITS:
         rows.append(f"| {lim.field} | {lim.bound:,} {lim.unit} | {lim.why} |")

@@ -112,7 +112,7 @@ def _row(r: DelayDesign) -> dict:
 
 
 def design_to_dict(design: Design) -> dict:
-    """The documented ``design.json`` schema (see README, "design.json")."""
+    """The documented ``design.json`` schema (docs/commands.md, "design.json")."""
     return {
         "schema": SCHEMA_VERSION,
         "generator": f"codegen {__version__}",

@@ -1,6 +1,6 @@
 """Fixed-point formats derived from the design, the quantised gain table, and the integer rounding rules.
 
-The fixed-point law is the float law on integers (README "Fixed point"):
+The fixed-point law is the float law on integers (docs/fixed-point.md):
 y and r are counts of one Q format, u and Δu of another, the coefficients
 S and T share one, R another, and every product lands in one accumulator
 format without shifting::

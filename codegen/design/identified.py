@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 
-from codegen.base.config import Config, ModelSpec, config_to_toml
+from codegen.base.config import Config, ModelSpec
+from codegen.base.config_toml import config_to_toml
 from codegen.design.lambda_rule import smallest_lambda_without_overshoot
 from codegen.model.identification import IdentResult
 from codegen.model.plant import PlantModel
@@ -24,7 +25,7 @@ def identified_config(cfg: Config, result: IdentResult) -> Config:
     Horizons follow the paper's rule for the identified order: hc = na + 1,
     hi = d + 1, hp = d + hc. (A prediction horizon of one dominant time
     constant gives a faster design on the model, but one that delay jitter
-    destabilises; see the README.)
+    destabilises; see docs/decisions.md.)
     """
     m = result.model
     hc = len(m.A)

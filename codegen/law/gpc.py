@@ -5,7 +5,7 @@ measurement ``y``, its age ``tau`` in samples (from the frame's sample
 index), whether that frame is new this sample, and the setpoint ``r``; it
 returns the voltage to send. :class:`GpcController` is also the bit-exact
 reference of the generated C: it performs the same IEEE-754 operations in
-the same order (see the README, "Controller step, exactly").
+the same order (docs/controller-step.md).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """The fixed-point RST law in Python integers: the bit-exact twin of the fixed-point C.
 
-The same steps as :class:`codegen.law.gpc.GpcController` (README
-"Controller step, exactly"), on counts (:mod:`codegen.design.fixed_formats`):
+The same steps as :class:`codegen.law.gpc.GpcController` (docs/controller-step.md),
+on counts (:mod:`codegen.design.fixed_formats`):
 
 1. status = 0. If y is outside [Y_MIN, Y_MAX] or r outside [R_MIN, R_MAX]
    (counts of the stated ranges), set INPUT_RANGE and use the previous y
