@@ -16,7 +16,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from verify.targets import arm
+from verify.targets import arm, cortex_m4, runner_io
 from verify.binding.cbuild import CBuildError, find_prefixes  # noqa: E402
 
 __all__ = ["main"]
@@ -31,12 +31,12 @@ def _throughput(binary: Path, real: str, emulator: str | None) -> float:
     r = np.full(N, 0.01)
     tau = rng.integers(0, 8, N).astype(np.uint16)
     new = rng.random(N) >= 0.2
-    stim = arm.encode_stimulus(y, tau, new, r, real=real)
+    stim = runner_io.encode_stimulus(y, tau, new, r, real=real)
     t0 = time.perf_counter()
     out = (arm.run_on_qemu(binary, stim) if emulator else arm.run_on_host(binary, stim))
     dt = time.perf_counter() - t0
     if len(out) != N:
-        raise arm.RunnerError(f"{binary}: {len(out)} samples for {N}")
+        raise runner_io.RunnerError(f"{binary}: {len(out)} samples for {N}")
     return N / dt
 
 
@@ -51,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
         for prefix in prefixes:
             real = arm.header_real_type(c_dir, prefix)
             try:
-                rep = arm.cortex_m4_report(c_dir, prefix)
+                rep = cortex_m4.cortex_m4_report(c_dir, prefix)
             except CBuildError as exc:
                 print(f"{prefix}: Cortex-M4F report skipped: {exc}")
             else:
@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
                 try:
                     binary = build(c_dir, prefix, real, work)
                     rate = _throughput(binary, real, emulator)
-                except (CBuildError, arm.RunnerError) as exc:
+                except (CBuildError, runner_io.RunnerError) as exc:
                     print(f"{prefix}: {name} runner skipped: {exc}")
                     continue
                 print(f"{prefix}: {name} runner: {rate:,.0f} samples/s over {N:,} samples (process start, "

@@ -22,7 +22,7 @@ from codegen.law.gpc import (
 )
 from codegen.design.methods import design_method
 from codegen.emit.context import c_real_literal
-from verify.targets import arm
+from verify.targets import arm, cortex_m4, expected, runner_io
 from verify.binding.cbuild import CBuildError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -110,10 +110,10 @@ def _reset_point() -> dict[str, float]:
 
 @pytest.fixture(scope="module")
 def twin_out(vectors):
-    return {nt: arm.twin_outputs(_twin(nt), **vectors, **_reset_point(), state=True) for nt in NUMERIC_TYPES}
+    return {nt: expected.twin_outputs(_twin(nt), **vectors, **_reset_point(), state=True) for nt in NUMERIC_TYPES}
 
 
-def _arm_run(c_dir: Path, numeric_type: str, work: Path, vectors, **build) -> arm.RunnerOutputs:
+def _arm_run(c_dir: Path, numeric_type: str, work: Path, vectors, **build) -> runner_io.RunnerOutputs:
     need_tool(arm.ARM_LINUX_CC)
     need_tool(arm.QEMU_ARM)
     binary = arm.cross_build(c_dir, _cfg().codegen.prefix, numeric_type, work, **build)
@@ -132,7 +132,7 @@ def test_arm_outputs_and_state_equal_the_twin_bit_for_bit(arm_out, twin_out, vec
     got, want = arm_out[numeric_type], twin_out[numeric_type]
     assert len(got) == N and got.real == numeric_type
     assert got.u.dtype == REAL[numeric_type] and got.state is not None
-    assert arm.first_mismatch(got, want, vectors, names=("ARM", "twin")) is None
+    assert expected.first_mismatch(got, want, vectors, names=("ARM", "twin")) is None
     assert np.array_equal(got.u_bits, want.u_bits)
     # The vectors reach what they are meant to: both limits, lost frames, non-finite inputs,
     # the clamp of the delay estimate and most rows of the table.
@@ -153,13 +153,13 @@ def test_host_runner_equals_arm_runner(gen, work, arm_out, vectors, numeric_type
     need_tool(cc)
     binary = arm.host_build(gen[numeric_type], _cfg().codegen.prefix, numeric_type, work, cc=cc)
     host = arm.run_vectors(binary, **vectors, **_reset_point(), real=numeric_type, state=True, emulator=None)
-    assert arm.first_mismatch(host, arm_out[numeric_type], vectors, names=(f"host {cc}", "ARM")) is None
+    assert expected.first_mismatch(host, arm_out[numeric_type], vectors, names=(f"host {cc}", "ARM")) is None
 
 
 def test_toolchain_default_fpu_gives_the_same_bits(gen, work, arm_out, vectors):
     """Debian's default target (armv7-a+fp, -mfpu=auto) is the explicit -mfpu=vfpv3-d16."""
     out = _arm_run(gen["float32"], "float32", work, vectors, fpu_flags=("-mfloat-abi=hard",))
-    assert arm.first_mismatch(out, arm_out["float32"], names=("default FPU", "vfpv3-d16")) is None
+    assert expected.first_mismatch(out, arm_out["float32"], names=("default FPU", "vfpv3-d16")) is None
 
 
 def test_cross_build_is_cached_by_content(gen, work):
@@ -196,7 +196,7 @@ def test_one_ulp_change_of_a_coefficient_is_caught(gen, work, tmp_path, twin_out
     _bump_s0(c_dir / f"{prefix}_tables.c", row, numeric_type)
     assert (c_dir / f"{prefix}_tables.c").read_text() != before
     got = _arm_run(c_dir, numeric_type, work, vectors)
-    msg = arm.first_mismatch(got, want, vectors)
+    msg = expected.first_mismatch(got, want, vectors)
     assert msg is not None
     k = int(re.match(r"sample (\d+)", msg).group(1))
     # Not before the mutated row is first used, and u is among what differs.
@@ -211,7 +211,7 @@ def test_fused_multiply_add_build_changes_the_bits(gen, work, twin_out, vectors,
     This is why -ffp-contract=off is part of the contract (docs/controller-step.md, Compiler requirements).
     """
     got = _arm_run(gen[numeric_type], numeric_type, work, vectors, fpu_flags=FMA_FPU, extra_flags=FMA_EXTRA)
-    msg = arm.first_mismatch(got, twin_out[numeric_type], vectors, names=("ARM FMA", "twin"))
+    msg = expected.first_mismatch(got, twin_out[numeric_type], vectors, names=("ARM FMA", "twin"))
     print(f"{numeric_type} FMA build: {msg}")
     assert msg is not None and "u:" in msg
 
@@ -220,14 +220,14 @@ def test_first_mismatch_reports_sample_inputs_and_hex(twin_out, vectors):
     want = twin_out["float32"]
     u = want.u.copy()
     u[7] = np.nextafter(u[7], np.float32(np.inf))
-    got = arm.RunnerOutputs("float32", u, want.delay, want.row, want.status, want.state)
-    msg = arm.first_mismatch(got, want, vectors)
+    got = runner_io.RunnerOutputs("float32", u, want.delay, want.row, want.status, want.state)
+    msg = expected.first_mismatch(got, want, vectors)
     assert msg.startswith("sample 7 (y=") and "[1 of 4000 samples differ]" in msg
     assert f"twin 0x{int(want.u_bits[7]):08x}" in msg
     nan = want.u.copy()
     nan[:] = np.nan
-    same = arm.RunnerOutputs("float32", nan, want.delay, want.row, want.status)
-    assert arm.first_mismatch(same, same) is None  # the same NaN bits agree
+    same = runner_io.RunnerOutputs("float32", nan, want.delay, want.row, want.status)
+    assert expected.first_mismatch(same, same) is None  # the same NaN bits agree
 
 
 # --- errors are clear ------------------------------------------------------------
@@ -254,39 +254,39 @@ def test_cross_build_reports_compiler_failure_and_type_mismatch(gen, work):
 def test_runner_rejects_a_stimulus_of_the_other_real_type(gen, work, vectors):
     need_tool(os.environ.get("CC") or "cc")
     binary = arm.host_build(gen["float32"], _cfg().codegen.prefix, "float32", work)
-    stim = arm.encode_stimulus(**vectors, real="float64")
-    with pytest.raises(arm.RunnerError, match="exit status 2.*real size"):
+    stim = runner_io.encode_stimulus(**vectors, real="float64")
+    with pytest.raises(runner_io.RunnerError, match="exit status 2.*real size"):
         arm.run_on_host(binary, stim)
-    with pytest.raises(arm.RunnerError, match="exit status 2.*inside a record"):
-        arm.run_on_host(binary, arm.encode_stimulus(**vectors, real="float32")[:-3])
-    with pytest.raises(arm.RunnerError, match="not an ARM"):
+    with pytest.raises(runner_io.RunnerError, match="exit status 2.*inside a record"):
+        arm.run_on_host(binary, runner_io.encode_stimulus(**vectors, real="float32")[:-3])
+    with pytest.raises(runner_io.RunnerError, match="not an ARM"):
         arm.run_on_qemu(binary, stim)
 
 
 def test_stimulus_and_response_layout():
-    stim = arm.encode_stimulus([1.5], [3], [True], [2.0], u0=0.25, y0=0.5, real="float32")
+    stim = runner_io.encode_stimulus([1.5], [3], [True], [2.0], u0=0.25, y0=0.5, real="float32")
     assert stim[:4] == b"GPCI" and len(stim) == 16 + 2 * 12
     assert stim[16:20] == bytes([1, 0, 0, 0])  # reset record: kind 1
     assert stim[28:32] == bytes([0, 1, 3, 0])  # step record: kind 0, new, tau = 3 little-endian
     assert np.frombuffer(stim[32:40], "<f4").tolist() == [1.5, 2.0]
     with pytest.raises(ValueError, match="one length"):
-        arm.encode_stimulus([1.0, 2.0], [0], [True], [0.0])
+        runner_io.encode_stimulus([1.0, 2.0], [0], [True], [0.0])
     with pytest.raises(ValueError, match="0..65535"):
-        arm.encode_stimulus([1.0], [70000], [True], [0.0])
-    with pytest.raises(arm.RunnerError, match="whole number"):
-        arm.decode_outputs(b"GPCO" + bytes([1, 0, 4, 0]) + bytes(16) + bytes(5))
-    with pytest.raises(arm.RunnerError, match="magic"):
-        arm.decode_outputs(b"XXXX" + bytes(20))
+        runner_io.encode_stimulus([1.0], [70000], [True], [0.0])
+    with pytest.raises(runner_io.RunnerError, match="whole number"):
+        runner_io.decode_outputs(b"GPCO" + bytes([1, 0, 4, 0]) + bytes(16) + bytes(5))
+    with pytest.raises(runner_io.RunnerError, match="magic"):
+        runner_io.decode_outputs(b"XXXX" + bytes(20))
 
 
 # --- (d) Cortex-M4F report ------------------------------------------------------
 
 @pytest.mark.parametrize("numeric_type", NUMERIC_TYPES)
 def test_cortex_m4_report_has_sizes_and_step_stack(gen, tmp_path, numeric_type):
-    need_tool(arm.CORTEX_M4_CC)
+    need_tool(cortex_m4.CORTEX_M4_CC)
     need_tool("arm-none-eabi-size")
     prefix = _cfg().codegen.prefix
-    rep = arm.cortex_m4_report(gen[numeric_type], prefix, tmp_path)
+    rep = cortex_m4.cortex_m4_report(gen[numeric_type], prefix, tmp_path)
     print(rep.format())
     code, tables = rep.objects[f"{prefix}.o"], rep.objects[f"{prefix}_tables.o"]
     assert code.text > 0

@@ -21,7 +21,7 @@ from codegen.emit.build import render_files
 from codegen.base.config import load_config
 from codegen.law.gpc import STATUS_DELAY_CLAMPED, STATUS_MEASUREMENT_MISSING, STATUS_SATURATED
 from codegen.law.gpc_fixed import STATUS_INPUT_RANGE
-from verify.targets import arm, pil
+from verify.targets import arm, cortex_m4, expected, pil, runner_io
 from verify.binding.cbuild import STRICT_FLAGS, build_module
 from verify.binding.numeric import codec_of
 from verify.coverage.objects import FLOAT_HELPER, check_objects
@@ -106,10 +106,10 @@ def _vectors(run) -> dict[str, np.ndarray]:
     return {"y": run.y_in, "tau": run.tau, "new": run.new, "r": run.r_in}
 
 
-def _recorded(run) -> arm.RunnerOutputs:
+def _recorded(run) -> runner_io.RunnerOutputs:
     """The recorded twin outputs and states of a SIL run in the runner's form (as verify.suite does)."""
     o = run.outputs
-    return arm.RunnerOutputs("fixed", o["u"], o["delay"], o["row"], o["status"], run.states)
+    return runner_io.RunnerOutputs("fixed", o["u"], o["delay"], o["row"], o["status"], run.states)
 
 
 @pytest.fixture(scope="module")
@@ -136,7 +136,7 @@ def extreme() -> dict[str, np.ndarray]:
 
 @pytest.fixture(scope="module")
 def extreme_want(extreme):
-    want = arm.twin_outputs(_twin(), **extreme, **_reset(), state=True)
+    want = expected.twin_outputs(_twin(), **extreme, **_reset(), state=True)
     seen = int(np.bitwise_or.reduce(want.status))
     for bit in (STATUS_SATURATED, STATUS_MEASUREMENT_MISSING, STATUS_DELAY_CLAMPED, STATUS_INPUT_RANGE):
         assert seen & bit, bit
@@ -158,9 +158,9 @@ def test_armv7_replays_the_recorded_runs_and_extreme_counts_bit_for_bit(armv7, s
     for name, run in sil.items():
         got = arm.run_vectors(armv7, **_vectors(run), **_reset(), real="fixed", state=True)
         assert got.real == "fixed" and got.u.dtype == np.int32 and got.state is not None
-        assert arm.first_mismatch(got, _recorded(run), _vectors(run), names=("ARM", "twin")) is None, name
+        assert expected.first_mismatch(got, _recorded(run), _vectors(run), names=("ARM", "twin")) is None, name
     got = arm.run_vectors(armv7, **extreme, **_reset(), real="fixed", state=True)
-    assert arm.first_mismatch(got, extreme_want, extreme) is None
+    assert expected.first_mismatch(got, extreme_want, extreme) is None
     assert np.array_equal(got.u_bits, extreme_want.u_bits)
 
 
@@ -169,24 +169,24 @@ def test_host_runner_agrees_and_the_runner_refuses_the_other_kind_of_values(gen,
     prefix = _cfg().codegen.prefix
     host = arm.host_build(gen, prefix, "fixed", work)
     got = arm.run_vectors(host, **extreme, **_reset(), real="fixed", state=True, emulator=None)
-    assert arm.first_mismatch(got, extreme_want) is None
+    assert expected.first_mismatch(got, extreme_want) is None
     # A float32 stimulus has the same value size; the fixed-point flag keeps them apart, both ways.
-    with pytest.raises(arm.RunnerError, match="exit status 2.*not in fixed-point counts"):
-        arm.run_on_host(host, arm.encode_stimulus([0.0], [0], [True], [0.0], real="float32"))
+    with pytest.raises(runner_io.RunnerError, match="exit status 2.*not in fixed-point counts"):
+        arm.run_on_host(host, runner_io.encode_stimulus([0.0], [0], [True], [0.0], real="float32"))
     float_dir = gen.parent / "float32_for_flags"
     if not float_dir.exists():
         float_dir.mkdir()
         for name, text in render_files(_cfg(), METHOD, prefix, numeric_type="float32", analyse=False).items():
             (float_dir / name).write_text(text)
     float_host = arm.host_build(float_dir, prefix, "float32", work)
-    with pytest.raises(arm.RunnerError, match="exit status 2.*unknown stimulus flags"):
-        arm.run_on_host(float_host, arm.encode_stimulus([0], [0], [True], [0], real="fixed"))
+    with pytest.raises(runner_io.RunnerError, match="exit status 2.*unknown stimulus flags"):
+        arm.run_on_host(float_host, runner_io.encode_stimulus([0], [0], [True], [0], real="fixed"))
     with pytest.raises(ValueError, match="declares fixed"):
         arm.cross_build(gen, prefix, "float32", work)
 
 
 def test_fixed_stimulus_layout_and_refusals():
-    stim = arm.encode_stimulus(np.array([-5, 7], np.int32), [3, 0], [True, False], [2**31 - 1, -2**31],
+    stim = runner_io.encode_stimulus(np.array([-5, 7], np.int32), [3, 0], [True, False], [2**31 - 1, -2**31],
                                u0=-1, y0=2, real="fixed")
     head = np.frombuffer(stim[:16], dtype=[("m", "S4"), ("v", "<u2"), ("size", "<u2"), ("flags", "<u4"),
                                            ("res", "<u4")])[0]
@@ -194,16 +194,16 @@ def test_fixed_stimulus_layout_and_refusals():
     assert np.frombuffer(stim[20:28], "<i4").tolist() == [-1, 2]      # the reset, in counts
     assert np.frombuffer(stim[32:40], "<i4").tolist() == [-5, 2**31 - 1]
     assert np.frombuffer(stim[44:52], "<i4").tolist() == [7, -2**31]
-    short = arm.encode_stimulus(np.array([1], np.int16), [0], [True], np.array([-1], np.int16), real="fixed")
+    short = runner_io.encode_stimulus(np.array([1], np.int16), [0], [True], np.array([-1], np.int16), real="fixed")
     assert np.frombuffer(short[:16], "<u2")[3] == 2 and len(short) == 16 + 2 * 8
     with pytest.raises(ValueError, match="integer count"):
-        arm.encode_stimulus([0], [0], [True], [0], u0=0.0, real="fixed")   # volts are never taken for counts
+        runner_io.encode_stimulus([0], [0], [True], [0], u0=0.0, real="fixed")   # volts are never taken for counts
     with pytest.raises(ValueError, match="integer counts"):
-        arm.encode_stimulus([0.5], [0], [True], [0], real="fixed")
+        runner_io.encode_stimulus([0.5], [0], [True], [0], real="fixed")
     with pytest.raises(ValueError, match="outside the 32-bit word"):
-        arm.encode_stimulus([2**31], [0], [True], [0], real="fixed")
+        runner_io.encode_stimulus([2**31], [0], [True], [0], real="fixed")
     with pytest.raises(ValueError, match="outside the 16-bit word"):
-        arm.encode_stimulus([40000], [0], [True], [0], real="fixed", word=16)
+        runner_io.encode_stimulus([40000], [0], [True], [0], real="fixed", word=16)
 
 
 # --- Cortex-M under qemu-system-arm ------------------------------------------------------------------
@@ -268,13 +268,13 @@ def test_one_count_change_of_a_coefficient_is_caught_on_the_targets(gen, work, t
     shutil.copytree(gen, c_dir)
     _bump_s0(c_dir / f"{prefix}_tables.c", row)
     got = pil.run_pil(c_dir, prefix, "cortex-m0", **_vectors(run), **_reset(), work_dir=work)
-    msg = arm.first_mismatch(got, want, _vectors(run), names=("cortex-m0", "twin"))
+    msg = expected.first_mismatch(got, want, _vectors(run), names=("cortex-m0", "twin"))
     assert msg is not None and "u:" in msg
     k = int(re.match(r"sample (\d+)", msg).group(1))
     assert want.row[k] == row
     mutated_arm = arm.cross_build(c_dir, prefix, "fixed", work)
     got = arm.run_vectors(mutated_arm, **_vectors(run), **_reset(), real="fixed", state=True)
-    assert arm.first_mismatch(got, want) is not None
+    assert expected.first_mismatch(got, want) is not None
 
 
 # --- integer code only -----------------------------------------------------------------------------
@@ -337,10 +337,10 @@ def test_object_rules_pass_the_fixed_c_and_catch_an_injected_float_multiply(gen,
 
 
 def test_cortex_m4_report_of_the_fixed_variant(gen, tmp_path):
-    need_tool(arm.CORTEX_M4_CC)
+    need_tool(cortex_m4.CORTEX_M4_CC)
     need_tool("arm-none-eabi-size")
     prefix = _cfg().codegen.prefix
-    rep = arm.cortex_m4_report(gen, prefix, tmp_path)
+    rep = cortex_m4.cortex_m4_report(gen, prefix, tmp_path)
     assert rep.total.text > 0 and rep.total.rodata > 0 and rep.total.data == 0 and rep.total.bss == 0
     assert rep.step_stack > 0 and rep.step_stack_kind == "static" and rep.instance_bytes > 0
     assert not any(FLOAT_HELPER.fullmatch(c.rsplit(":", 1)[-1]) for c in rep.step_callees)

@@ -86,10 +86,10 @@ def test_a_missing_cross_compiler_is_a_failure_when_arm_is_required(tmp_path, mo
     d = _c_dir(tmp_path)
     real_which = shutil.which
     monkeypatch.setattr(shutil, "which", lambda name: None if name.startswith("arm-none-eabi") else real_which(name))
-    from verify import suite
+    from verify.suite import target_checks
 
-    reports, notes = suite._object_rules(d, type("V", (), {"prefix": "clutch_gpc", "numeric_type": "float32"})(), "require")
+    reports, notes = target_checks.object_rules(d, type("V", (), {"prefix": "clutch_gpc", "numeric_type": "float32"})(), "require")
     assert [r.target for r in reports] == ["host"]
     assert any(n.startswith("failed: cortex-m4f") for n in notes)
-    reports, notes = suite._object_rules(d, type("V", (), {"prefix": "clutch_gpc", "numeric_type": "float32"})(), "auto")
+    reports, notes = target_checks.object_rules(d, type("V", (), {"prefix": "clutch_gpc", "numeric_type": "float32"})(), "auto")
     assert any("skipped" in n for n in notes) and not any(n.startswith("failed") for n in notes)

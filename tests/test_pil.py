@@ -19,7 +19,7 @@ from codegen.law.gpc import (
     STATUS_SATURATED,
 )
 from codegen.emit.context import c_real_literal
-from verify.targets import arm, pil
+from verify.targets import arm, expected, pil, runner_io
 from verify.targets.pil import build as pbuild
 from verify.binding.twin import make_twin
 
@@ -97,7 +97,7 @@ def work(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def twin_out(vectors):
-    return {nt: arm.twin_outputs(make_twin(_cfg(), METHOD, nt), **vectors, **_reset_point(), state=True)
+    return {nt: expected.twin_outputs(make_twin(_cfg(), METHOD, nt), **vectors, **_reset_point(), state=True)
             for nt in REAL}
 
 
@@ -123,7 +123,7 @@ def test_pil_outputs_and_state_equal_the_twin_bit_for_bit(runs, twin_out, vector
     run = runs(target, numeric_type)
     got, want = run.outputs, twin_out[numeric_type]
     assert len(got) == N and got.real == numeric_type and got.state is not None
-    assert arm.first_mismatch(got, want, vectors, names=(target, "twin")) is None
+    assert expected.first_mismatch(got, want, vectors, names=(target, "twin")) is None
     assert np.array_equal(got.u_bits, want.u_bits)
     # The vectors reach what they are meant to on this target too.
     u_min, u_max = REAL[numeric_type](_cfg().actuator.u_min), REAL[numeric_type](_cfg().actuator.u_max)
@@ -138,8 +138,8 @@ def test_run_pil_returns_the_runner_outputs_of_verify_arm(gen, work, vectors, ru
     _need_tools()
     got = pil.run_pil(gen["float32"], _cfg().codegen.prefix, "mps2-an386", **vectors, **_reset_point(),
                       work_dir=work)
-    assert isinstance(got, arm.RunnerOutputs)
-    assert arm.first_mismatch(got, runs("cortex-m4f", "float32").outputs) is None
+    assert isinstance(got, runner_io.RunnerOutputs)
+    assert expected.first_mismatch(got, runs("cortex-m4f", "float32").outputs) is None
 
 
 # --- (b) a one-ulp change and a contracted build are caught -----------------------------
@@ -167,7 +167,7 @@ def test_one_ulp_change_of_a_coefficient_is_caught(gen, work, tmp_path, twin_out
     prefix = _cfg().codegen.prefix
     _bump_s0(c_dir / f"{prefix}_tables.c", row, "float32")
     got = pil.run_pil(c_dir, prefix, target, **vectors, **_reset_point(), work_dir=work)
-    msg = arm.first_mismatch(got, want, vectors, names=(target, "twin"))
+    msg = expected.first_mismatch(got, want, vectors, names=(target, "twin"))
     assert msg is not None
     k = int(re.match(r"sample (\d+)", msg).group(1))
     assert want.row[k] == row and "u:" in msg
@@ -178,7 +178,7 @@ def test_fused_multiply_add_on_the_m4f_changes_the_bits(gen, work, twin_out, vec
     _need_tools()
     got = pil.run_pil(gen["float32"], _cfg().codegen.prefix, "cortex-m4f", **vectors, **_reset_point(),
                       work_dir=work, extra_flags=("-ffp-contract=fast",))
-    msg = arm.first_mismatch(got, twin_out["float32"], vectors, names=("M4F FMA", "twin"))
+    msg = expected.first_mismatch(got, twin_out["float32"], vectors, names=("M4F FMA", "twin"))
     assert msg is not None and "u:" in msg
 
 
@@ -200,7 +200,7 @@ def test_instruction_counter_agrees_with_qemus_single_step_trace(gen, work, tmp_
     _need_tools(count=True)
     b = pil.build_pil(gen["float32"], _cfg().codegen.prefix, "cortex-m4f", "float32", work)
     short = {k: v[:6] for k, v in vectors.items()}
-    stim = arm.encode_stimulus(**short, **_reset_point(), real="float32", state=True)
+    stim = runner_io.encode_stimulus(**short, **_reset_point(), real="float32", state=True)
     log = tmp_path / "exec.log"
     traced = pil.run_image(b, stim, count=True, work_dir=work,
                            extra_args=("-singlestep", "-d", "exec,nochain", "-D", str(log)))
@@ -264,7 +264,7 @@ def _mutate_step(src: Path, dst: Path, statement: str) -> None:
 def test_a_hang_is_a_failure_naming_the_timeout(gen, work, tmp_path, vectors):
     _need_tools()
     _mutate_step(gen["float32"], tmp_path / "hang", "for (;;) { __asm__ volatile(\"\"); }")
-    with pytest.raises(arm.RunnerError, match=r"did not finish within 2 s"):
+    with pytest.raises(runner_io.RunnerError, match=r"did not finish within 2 s"):
         pil.run_pil(tmp_path / "hang", _cfg().codegen.prefix, "cortex-m0", **vectors, **_reset_point(),
                     work_dir=work, timeout=2.0)
 
@@ -272,15 +272,15 @@ def test_a_hang_is_a_failure_naming_the_timeout(gen, work, tmp_path, vectors):
 def test_a_fault_on_the_target_is_reported(gen, work, tmp_path, vectors):
     _need_tools()
     _mutate_step(gen["float32"], tmp_path / "fault", "__asm__ volatile(\"udf #0\");")
-    with pytest.raises(arm.RunnerError, match=r"exit status 73 \(fault on the target: exception 3, HardFault\)"):
+    with pytest.raises(runner_io.RunnerError, match=r"exit status 73 \(fault on the target: exception 3, HardFault\)"):
         pil.run_pil(tmp_path / "fault", _cfg().codegen.prefix, "cortex-m4f", **vectors, **_reset_point(),
                     work_dir=work)
 
 
 def test_a_malformed_stimulus_is_the_runners_exit_status(gen, work, runs):
     b = runs("cortex-m4f", "float32").build
-    with pytest.raises(arm.RunnerError, match=r"exit status 2 \(runner: malformed stimulus\).*ends inside a record"):
-        pil.run_image(b, arm.encode_stimulus([0.0], [0], [True], [0.0])[:-3])
+    with pytest.raises(runner_io.RunnerError, match=r"exit status 2 \(runner: malformed stimulus\).*ends inside a record"):
+        pil.run_image(b, runner_io.encode_stimulus([0.0], [0], [True], [0.0])[:-3])
 
 
 def test_missing_qemu_names_the_debian_package(monkeypatch):

@@ -44,7 +44,8 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from verify.targets.arm import CORTEX_M4_CC, CORTEX_M4_SIZE, CORTEX_M4_TARGET, header_real_type
+from verify.targets.arm import header_real_type
+from verify.targets.cortex_m4 import CORTEX_M4_CC, CORTEX_M4_SIZE, CORTEX_M4_TARGET
 from verify.binding.cbuild import OPT_FLAGS, CBuildError, run_tool
 
 __all__ = ["ALLOWED_UNDEFINED", "FLOAT_HELPER", "FPU_INSTRUCTION", "STEP_STACK_LIMIT", "TARGETS", "ObjectTarget",

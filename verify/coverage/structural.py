@@ -60,8 +60,10 @@ from pathlib import Path
 
 import numpy as np
 
-from verify.targets.arm import (RUNNER_SOURCE, RunnerError, RunnerOutputs, ToolNotFoundError, check_generated_c,
-                                 encode_stimulus, first_mismatch, header_is_buffered, header_value_size, run_runner)
+from verify.targets.arm import (RUNNER_SOURCE, ToolNotFoundError, check_generated_c, header_is_buffered,
+                                 header_value_size, run_runner)
+from verify.targets.expected import first_mismatch
+from verify.targets.runner_io import RunnerError, RunnerOutputs, encode_stimulus
 from verify.binding.cbuild import STRICT_FLAGS, CBuildError, run_tool
 
 __all__ = [

@@ -38,9 +38,10 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from verify.targets.arm import find_tool as _find_tool
-from verify.targets.arm import (CALLGRAPH_EDGE, RUNNER_SOURCE, STACK_USAGE_LINE, RunnerError, SectionSizes,
-                                 StepFigures, ToolNotFoundError, check_generated_c, header_is_buffered,
-                                 header_value_size, parse_size_sections, tool_id)
+from verify.targets.arm import (RUNNER_SOURCE, ToolNotFoundError, check_generated_c, header_is_buffered,
+                                 header_value_size, tool_id)
+from verify.targets.cortex_m4 import CALLGRAPH_EDGE, STACK_USAGE_LINE, SectionSizes, StepFigures, parse_size_sections
+from verify.targets.runner_io import RunnerError
 from verify.binding.cbuild import OPT_FLAGS, STRICT_FLAGS, build_output, run_tool
 from verify.targets.pil.targets import Target, get_target
 

@@ -8,7 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
-from verify.targets.arm import RunnerError, RunnerOutputs, ToolNotFoundError, encode_stimulus, first_mismatch, twin_outputs
+from verify.targets.arm import ToolNotFoundError
+from verify.targets.expected import first_mismatch, twin_outputs
+from verify.targets.runner_io import RunnerError, RunnerOutputs, encode_stimulus
 from verify.binding.cbuild import CBuildError
 from verify.targets.pil.build import DEFAULT_WORK_DIR, PIL_OPT_FLAGS, build_pil
 from verify.targets.pil.run import DEFAULT_TIMEOUT, run_image

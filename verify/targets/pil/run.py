@@ -28,7 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from verify.targets.arm import RunnerError, RunnerOutputs, decode_outputs, encode_stimulus, header_value_size
+from verify.targets.arm import header_value_size
+from verify.targets.runner_io import RunnerError, RunnerOutputs, decode_outputs, encode_stimulus
 from verify.targets.pil.build import DEFAULT_WORK_DIR, QEMU_SYSTEM_ARM, PilBuild, build_pil, build_plugin, find_tool
 from verify.targets.pil.targets import Target
 
