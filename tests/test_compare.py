@@ -32,7 +32,8 @@ from codegen.study.compare import (
     run_metrics,
 )
 from codegen.design.step_check import step_metrics
-from codegen.base.config import ModelSpec, config_to_toml, load_config
+from codegen.base.config import ModelSpec, load_config
+from codegen.base.config_toml import config_to_toml
 from codegen.law.gpc import GpcController
 from codegen.design.methods import design_method
 from codegen.network.links import realise

@@ -5,7 +5,8 @@ from pathlib import Path
 
 import pytest
 
-from codegen.base.config import ConfigError, config_to_toml, load_config, parse_config
+from codegen.base.config import ConfigError, load_config, parse_config
+from codegen.base.config_toml import config_to_toml
 from codegen.base.cnames import check_c_identifier
 from tools import design_doc
 

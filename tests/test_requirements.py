@@ -12,7 +12,8 @@ import pytest
 from tools import paper_identified
 
 from codegen.cli import main
-from codegen.base.config import RequirementsSpec, config_to_toml, load_config
+from codegen.base.config import RequirementsSpec, load_config
+from codegen.base.config_toml import config_to_toml
 from codegen.study.campaign.requirements import (
     out_of_reach,
     REQUIREMENTS,

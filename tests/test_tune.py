@@ -8,7 +8,8 @@ from pathlib import Path
 import pytest
 
 from codegen.cli import main
-from codegen.base.config import TuneSpec, config_to_toml, load_config
+from codegen.base.config import TuneSpec, load_config
+from codegen.base.config_toml import config_to_toml
 from codegen.design.methods import design_method
 from codegen.study.tune import Candidate, TuneError, apply_candidate, t_filter_of, tune
 

@@ -42,7 +42,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from codegen.base.config import Config, config_to_toml
+from codegen.base.config import Config
+from codegen.base.config_toml import config_to_toml
 from codegen.design.methods import buffer_settings
 from codegen.base.errors import CodegenError
 from codegen.design.gpc import DesignError
