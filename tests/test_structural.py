@@ -14,7 +14,8 @@ from tools import need_tool
 from codegen.emit.build import render_files
 from codegen.base.config import load_config
 from verify.targets.arm import ToolNotFoundError
-from verify.coverage.structural import NOT_EXERCISED, from_sequence, structural_coverage
+from verify.coverage.structural import from_sequence, structural_coverage
+from verify.coverage.structural_report import NOT_EXERCISED
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "dq250.toml"

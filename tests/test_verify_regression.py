@@ -18,6 +18,8 @@ from codegen.law.gpc import GpcController
 from codegen.design.methods import MethodDesign, design_method
 from codegen.design.gpc import characteristic_polynomial, closed_loop_arx
 from verify.regression import bounds as rg
+from verify.regression import closed_loop as crg
+from verify.regression import design_law as dl
 from verify.sil.scenarios import default_scenarios
 from verify.sil.loop import make_plant, run_loop
 
@@ -37,8 +39,8 @@ def gs(cfg):
 
 
 def test_gamma_n():
-    assert rg.gamma_n(1, 2.0 ** -53) == pytest.approx(2.0 ** -53)
-    assert rg.gamma_n(17, 2.0 ** -24) > 17 * 2.0 ** -24
+    assert dl.gamma_n(1, 2.0 ** -53) == pytest.approx(2.0 ** -53)
+    assert dl.gamma_n(17, 2.0 ** -24) > 17 * 2.0 ** -24
 
 
 @pytest.mark.parametrize("d", [0, 5, 12])
@@ -48,7 +50,7 @@ def test_the_matrix_form_equals_the_rst_law_on_the_design_model(cfg, gs, d):
     n = 400
     r = np.where(np.arange(n) >= 20, 0.01, 0.0)
     y_ref, u_ref = closed_loop_arx(cfg.model.A, cfg.model.B, d, row, r, n, u0=0.0, y0=0.0)
-    c = rg.DesignGpc([row], u_min=-1e9, u_max=1e9, scheduled=False, window=1, tau_source="message",
+    c = dl.DesignGpc([row], u_min=-1e9, u_max=1e9, scheduled=False, window=1, tau_source="message",
                      d_min=d, d_max=d)
     c.reset(0.0, 0.0)
     A, B = cfg.model.A, cfg.model.B
@@ -93,14 +95,14 @@ def _one_step_states(md1: MethodDesign, nt: str, rng, scale_y: float, scale_du: 
 def test_the_per_step_bound_holds_for_any_history(gs, seed, d, nt, sy, sdu):
     """The twin (the C's arithmetic, bit for bit) never leaves the derived bound around the matrix form."""
     md1 = MethodDesign("average", gs.B, gs.lam, (gs.rows[d],))
-    tab = rg.RowTables.of(md1)
+    tab = dl.RowTables.of(md1)
     states, init = _one_step_states(md1, nt, np.random.default_rng(seed), sy, sdu)
     res = rg.per_step(tab, nt, states, init, 0.0, 12.0)
     assert res.violations == 0, res
 
 
 def _design_run(cfg, md, sc):
-    c = rg.design_controller(cfg, md.method, md)
+    c = dl.design_controller(cfg, md.method, md)
     return run_loop(c, make_plant(cfg), sc, u0=0.0, y0=0.0)
 
 
@@ -108,32 +110,32 @@ def test_the_bounds_catch_a_design_that_is_off_by_a_little(cfg, gs):
     """A design with λ 1 % off passes no per-step bound and no closed-loop bound of the unperturbed one."""
     other = design_method(dataclasses.replace(cfg, gpc=dataclasses.replace(cfg.gpc, lam=1.01e-4)),
                           "gain_scheduled", check=False, analyse=False)
-    tab = rg.RowTables.of(gs)
+    tab = dl.RowTables.of(gs)
     sc = default_scenarios(cfg, only=("delays_zero",))[0]
     good, bad = _design_run(cfg, gs, sc), _design_run(cfg, other, sc)
-    a = {"name": "design", "run": good, "eps": rg.eps_of_design_run(tab, good.states, good.rows)}
-    b = {"name": "perturbed", "run": bad, "eps": rg.eps_of_design_run(tab, bad.states, bad.rows)}
-    cl = rg.closed_loop(cfg, gs, tab, sc, "arx", a, b)
+    a = {"name": "design", "run": good, "eps": crg.eps_of_design_run(tab, good.states, good.rows)}
+    b = {"name": "perturbed", "run": bad, "eps": crg.eps_of_design_run(tab, bad.states, bad.rows)}
+    cl = crg.closed_loop(cfg, gs, tab, sc, "arx", a, b)
     assert cl.bound_du is not None and not cl.ok and cl.worst_du > 100 * cl.bound_du
-    same = rg.closed_loop(cfg, gs, tab, sc, "arx", a, a)
+    same = crg.closed_loop(cfg, gs, tab, sc, "arx", a, a)
     assert same.ok and same.worst_du == 0.0
 
 
 def test_the_closed_loop_bound_needs_a_time_invariant_loop(cfg, gs):
-    tab = rg.RowTables.of(gs)
+    tab = dl.RowTables.of(gs)
     for name, why in (("step_up", "time-varying delays or losses"), ("faults", "injected faults"),
                       ("saturation", "time-varying delays or losses")):
         sc = default_scenarios(cfg, only=(name,), scale=0.2)[0]
         run = _design_run(cfg, gs, sc)
-        x = {"name": "a", "run": run, "eps": rg.eps_of_design_run(tab, run.states, run.rows)}
-        cl = rg.closed_loop(cfg, gs, tab, sc, "arx", x, x)
+        x = {"name": "a", "run": run, "eps": crg.eps_of_design_run(tab, run.states, run.rows)}
+        cl = crg.closed_loop(cfg, gs, tab, sc, "arx", x, x)
         assert cl.bound_du is None and cl.why_no_bound == why
     sc = default_scenarios(cfg, only=("delays_max",))[0]
     run = _design_run(cfg, gs, sc)
-    x = {"name": "a", "run": run, "eps": rg.eps_of_design_run(tab, run.states, run.rows)}
-    cl = rg.closed_loop(cfg, gs, tab, sc, "physical", x, x)
+    x = {"name": "a", "run": run, "eps": crg.eps_of_design_run(tab, run.states, run.rows)}
+    cl = crg.closed_loop(cfg, gs, tab, sc, "physical", x, x)
     assert cl.why_no_bound == "nonlinear plant"
-    cl = rg.closed_loop(cfg, gs, tab, sc, "arx", x, x)
+    cl = crg.closed_loop(cfg, gs, tab, sc, "arx", x, x)
     assert cl.why_no_bound == "" and cl.detail["lti"]["plant_delay"] == cl.detail["lti"]["row_delay"] == 12
 
 
@@ -151,7 +153,7 @@ def test_the_per_step_bound_is_not_vacuous(cfg, gs, tmp_path, nt):
     b = CBinding(build_module(tmp_path, build_root=ROOT / "build" / "cffi"), cfg.codegen.prefix, nt)
     sc = default_scenarios(cfg, only=("prbs",))[0]
     run = run_loop(CStepper(b), make_plant(cfg), sc, u0=0.0, y0=0.0, real=REAL[nt])
-    res = rg.per_step(rg.RowTables.of(gs), nt, run.states, run.init_state, 0.0, 12.0)
+    res = rg.per_step(dl.RowTables.of(gs), nt, run.states, run.init_state, 0.0, 12.0)
     assert res.ok and res.excluded == 0
     assert 0.01 < res.worst_ratio <= 1.0
 
@@ -209,7 +211,7 @@ def test_the_filtered_design_gpc_equals_the_rst_law_on_the_design_model(paper_t,
     n = 600
     r = np.where(np.arange(n) >= 20, y0 + (1e-2 if which == "paper" else 1e-3), y0)
     y_ref, u_ref = closed_loop_arx(A, B, d, row, r, n, u0=u0, y0=y0)
-    c = rg.DesignGpc([row], u_min=-1e9, u_max=1e9, scheduled=False, window=1, tau_source="message",
+    c = dl.DesignGpc([row], u_min=-1e9, u_max=1e9, scheduled=False, window=1, tau_source="message",
                      d_min=d, d_max=d)
     c.reset(u0, y0)
     y, u = _arx_loop(A, B, d, lambda yk, rk: c.step(yk, 0, True, rk)[0], r, u0, y0)
@@ -235,19 +237,19 @@ def test_the_filtered_law_is_the_rst_law_on_its_own_history(paper_t, ident_t, wh
     """
     cfg = paper_t if which == "paper" else ident_t
     md = design_method(cfg, method, check=False, analyse=False)
-    tab = rg.RowTables.of(md)
+    tab = dl.RowTables.of(md)
     assert tab.filtered
     sc = default_scenarios(cfg, only=(name,), scale=0.3)[0]
-    run = run_loop(rg.design_controller(cfg, method, md), make_plant(cfg), sc, u0=cfg.model.u0, y0=cfg.model.y0)
+    run = run_loop(dl.design_controller(cfg, method, md), make_plant(cfg), sc, u0=cfg.model.u0, y0=cfg.model.y0)
     rec, row = run.states, run.rows
     assert run.saturated.any() and (method == "buffered" or np.unique(row).size > 1)
-    du, mag = rg.rst_form(tab, row, rec["yh"], rec["duh_before"], rec["r"])
-    u_rst = rg.clamp_voltage(rec["u_before"] + du, cfg.actuator.u_min, cfg.actuator.u_max)
+    du, mag = dl.rst_form(tab, row, rec["yh"], rec["duh_before"], rec["r"])
+    u_rst = dl.clamp_voltage(rec["u_before"] + du, cfg.actuator.u_min, cfg.actuator.u_max)
     x = (tab.cT[row] * np.abs(rec["r"]) + np.sum(tab.cS[row] * np.abs(rec["yh"]), axis=1)
          + np.sum(tab.cR[row] * np.abs(rec["duh_before"]), axis=1))
-    g = rg.gamma_n(1 + tab.n_y + tab.n_du, rg.UNIT_ROUNDOFF["float64"])
-    bound = (rec["eps"] + g * mag + rg.UNIT_ROUNDOFF["float64"] * (np.abs(rec["u_before"]) + mag)
-             + rg.gamma_n(tab.nj + 2, rg.UNIT_ROUNDOFF["float64"]) * x)
+    g = dl.gamma_n(1 + tab.n_y + tab.n_du, dl.UNIT_ROUNDOFF["float64"])
+    bound = (rec["eps"] + g * mag + dl.UNIT_ROUNDOFF["float64"] * (np.abs(rec["u_before"]) + mag)
+             + dl.gamma_n(tab.nj + 2, dl.UNIT_ROUNDOFF["float64"]) * x)
     assert np.all(np.isfinite(bound))
     assert np.all(np.abs(run.u - u_rst) <= bound)
 
@@ -270,7 +272,7 @@ def test_the_per_step_bound_holds_for_any_history_with_a_t_filter(gs_t, gs_ident
     """With a T-filter the per-step reference is the design's float64 RST law: any history, not only from rest."""
     md = gs_t if model == "paper" else gs_ident_t
     md1 = MethodDesign("average", md.B, md.lam, (md.rows[d],))
-    tab = rg.RowTables.of(md1)
+    tab = dl.RowTables.of(md1)
     states, init = _one_step_states(md1, nt, np.random.default_rng(seed), sy, sdu)
     res = rg.per_step(tab, nt, states, init, 0.0, 12.0)
     assert res.violations == 0, res
@@ -341,7 +343,7 @@ def test_the_regression_passes_with_a_t_filter_and_fails_on_a_perturbed_table(tm
     run = run_loop(CStepper(b), make_plant(cfg), sc, u0=cfg.model.u0, y0=cfg.model.y0, real=REAL[nt])
     assert np.all(run.rows == row)
     md = design_method(cfg, method, check=False, analyse=False)
-    res = rg.per_step(rg.RowTables.of(md), nt, run.states, run.init_state, cfg.actuator.u_min, cfg.actuator.u_max)
+    res = rg.per_step(dl.RowTables.of(md), nt, run.states, run.init_state, cfg.actuator.u_min, cfg.actuator.u_max)
     assert not res.ok and res.violations > 0.9 * res.n and res.worst_ratio > 10.0
 
 
@@ -371,14 +373,14 @@ def test_the_closed_loop_bounds_hold_with_a_t_filter(tmp_path, paper_t):
 def test_the_filtered_bounds_catch_a_design_that_is_off_by_a_little(paper_t, gs_t):
     other = design_method(dataclasses.replace(paper_t, gpc=dataclasses.replace(paper_t.gpc, lam=1.01e-4)),
                           "gain_scheduled", check=False, analyse=False)
-    tab = rg.RowTables.of(gs_t)
+    tab = dl.RowTables.of(gs_t)
     sc = default_scenarios(paper_t, only=("delays_zero",))[0]
     good, bad = _design_run(paper_t, gs_t, sc), _design_run(paper_t, other, sc)
-    a = {"name": "design", "run": good, "eps": rg.eps_of_design_run(tab, good.states, good.rows)}
-    b = {"name": "perturbed", "run": bad, "eps": rg.eps_of_design_run(tab, bad.states, bad.rows)}
-    cl = rg.closed_loop(paper_t, gs_t, tab, sc, "arx", a, b)
+    a = {"name": "design", "run": good, "eps": crg.eps_of_design_run(tab, good.states, good.rows)}
+    b = {"name": "perturbed", "run": bad, "eps": crg.eps_of_design_run(tab, bad.states, bad.rows)}
+    cl = crg.closed_loop(paper_t, gs_t, tab, sc, "arx", a, b)
     assert cl.bound_du is not None and not cl.ok and cl.worst_du > 100 * cl.bound_du
-    same = rg.closed_loop(paper_t, gs_t, tab, sc, "arx", a, a)
+    same = crg.closed_loop(paper_t, gs_t, tab, sc, "arx", a, a)
     assert same.ok and same.worst_du == 0.0
 
 
@@ -414,7 +416,7 @@ def test_the_l1_gain_of_a_law_error_is_attained_with_a_t_filter(gs_t, paper_t, d
         return u
 
     dev = np.abs(run(True) - run(False))
-    l1 = rg._l1(A, P)
+    l1 = crg._l1(A, P)
     assert l1 > 10.0                                  # 1/T alone has ‖·‖₁ = 100
     assert np.all(dev <= e * l1 * (1.0 + 1e-9))
     assert dev[K] >= 0.999 * e * l1

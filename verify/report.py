@@ -6,7 +6,8 @@ import json
 import math
 from pathlib import Path
 
-from verify.regression.bounds import ClosedLoop, PerStep
+from verify.regression.bounds import PerStep
+from verify.regression.closed_loop import ClosedLoop
 from verify.suite import ScenarioResult, VariantResult, VerifyReport
 
 __all__ = ["summary_table", "report_markdown", "report_json", "report_files"]

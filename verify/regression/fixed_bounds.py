@@ -14,7 +14,7 @@ float64: y = y_q·2^−f_y, Δu = Δu_q·2^−f_u), per step:
 
 (u = 2⁻⁵³; clamping is 1-Lipschitz). In its own closed loop the C also
 sees y and r quantised by the sensor: ε adds (Σ|S_i| + |T|)·2^−f_y/2, and
-the LTI bound of :func:`verify.regression.bounds.closed_loop` follows from the
+the LTI bound of :func:`verify.regression.closed_loop.closed_loop` follows from the
 same superposition. Nothing is tuned: every term comes from the formats
 and the table.
 """
@@ -26,10 +26,11 @@ import numpy as np
 from codegen.design.fixed_formats import FixedFormats, FixedTable
 
 from verify.regression import bounds as rg
+from verify.regression import design_law as dl
 
 __all__ = ["real_states", "per_step_fixed", "eps_of_fixed_run", "coefficient_errors"]
 
-_U64 = rg.UNIT_ROUNDOFF["float64"]
+_U64 = dl.UNIT_ROUNDOFF["float64"]
 
 
 def real_states(states: np.ndarray, fmt: FixedFormats) -> dict:
@@ -42,7 +43,7 @@ def real_states(states: np.ndarray, fmt: FixedFormats) -> dict:
             "row": np.asarray(states["row"], dtype=np.int64)}
 
 
-def coefficient_errors(tab: rg.RowTables, fmt: FixedFormats, qt: FixedTable):
+def coefficient_errors(tab: dl.RowTables, fmt: FixedFormats, qt: FixedTable):
     """|T_q 2^−f_S − T|, |S_q 2^−f_S − S|, |R_q 2^−f_R − R| per row (float64; the differences are exact)."""
     ls, lr = fmt.s.lsb, fmt.r.lsb
     eT = np.abs(np.asarray(qt.T, dtype=np.float64) * ls - tab.T64)
@@ -65,7 +66,7 @@ def _history(states, init_state, fmt):
 def _c_error(tab, fmt, qt, row, yh, duh_before, r):
     """The fixed-point C's error against the design's float64 RST coefficients, per sample."""
     eT, eS, eR = coefficient_errors(tab, fmt, qt)
-    gc = rg.gamma_n(tab.nj + 2, _U64)
+    gc = dl.gamma_n(tab.nj + 2, _U64)
     coef = ((eT[row] + gc * tab.cT[row]) * np.abs(r)
             + np.sum((eS[row] + gc * tab.cS[row]) * np.abs(yh), axis=1)
             + np.sum((eR[row] + gc * tab.cR[row]) * np.abs(duh_before), axis=1))
@@ -73,7 +74,7 @@ def _c_error(tab, fmt, qt, row, yh, duh_before, r):
     return coef + rho
 
 
-def per_step_fixed(tab: rg.RowTables, fmt: FixedFormats, qt: FixedTable, states: np.ndarray,
+def per_step_fixed(tab: dl.RowTables, fmt: FixedFormats, qt: FixedTable, states: np.ndarray,
                    init_state: np.ndarray, u_min: float, u_max: float) -> rg.PerStep:
     """The C's u at each sample against the design on the C's own history, with the bound above."""
     n = len(states)
@@ -82,12 +83,12 @@ def per_step_fixed(tab: rg.RowTables, fmt: FixedFormats, qt: FixedTable, states:
     yh, duh_before, u_before, r, row, u_c = _history(states, init_state, fmt)
     with np.errstate(over="ignore", invalid="ignore"):
         if tab.filtered:
-            du_d, mag_d = rg.rst_form(tab, row, yh, duh_before, r)
-            g_d = rg.gamma_n(1 + tab.n_y + tab.n_du, _U64)
+            du_d, mag_d = dl.rst_form(tab, row, yh, duh_before, r)
+            g_d = dl.gamma_n(1 + tab.n_y + tab.n_du, _U64)
         else:
-            du_d, mag_d = rg.matrix_form(tab, row, yh, duh_before, r)
-            g_d = rg.gamma_n(4 + tab.n_y + tab.n_du + tab.nj, _U64)
-        u_d = rg.clamp_voltage(u_before + du_d, u_min, u_max)
+            du_d, mag_d = dl.matrix_form(tab, row, yh, duh_before, r)
+            g_d = dl.gamma_n(4 + tab.n_y + tab.n_du + tab.nj, _U64)
+        u_d = dl.clamp_voltage(u_before + du_d, u_min, u_max)
         bound = (_c_error(tab, fmt, qt, row, yh, duh_before, r) + g_d * mag_d
                  + _U64 * (np.abs(u_before) + mag_d * (1.0 + g_d)))
         dev = np.abs(u_c - u_d)
@@ -100,7 +101,7 @@ def per_step_fixed(tab: rg.RowTables, fmt: FixedFormats, qt: FixedTable, states:
                       first_violation=int(np.argmax(viol)) if viol.any() else None)
 
 
-def eps_of_fixed_run(tab: rg.RowTables, fmt: FixedFormats, qt: FixedTable, states, init_state) -> np.ndarray:
+def eps_of_fixed_run(tab: dl.RowTables, fmt: FixedFormats, qt: FixedTable, states, init_state) -> np.ndarray:
     """Per-sample bound of the error the fixed-point C injects into the law in its own loop (incl. the sensor's)."""
     yh, duh_before, u_before, r, row, _ = _history(states, init_state, fmt)
     with np.errstate(over="ignore", invalid="ignore"):

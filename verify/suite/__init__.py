@@ -7,7 +7,8 @@ bit each sample (:mod:`verify.sil.loop`); the same recorded vectors on ARM
 under qemu-user (:mod:`verify.targets.arm`), compared with the twin; the per-step
 regression of the C against the design-level GPC and the closed-loop
 comparison of float32 against float64 and of float64 against the design
-(:mod:`verify.regression.bounds`); and the golden vectors (:mod:`verify.regression.golden`).
+(:mod:`verify.regression.bounds`, :mod:`verify.regression.closed_loop`); and the golden vectors
+(:mod:`verify.regression.golden`).
 The C of the other real type is rendered from the config into the build
 folder for those comparisons only; everything that is verified is the C
 in the folder.

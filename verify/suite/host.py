@@ -24,6 +24,8 @@ from verify.binding.cbuild import CBuildError, build_module
 from verify.binding.isolation import Probe
 from verify.binding.twin import CBinding, CVariant, VerifyError, make_twin
 from verify.regression import bounds as rg
+from verify.regression import closed_loop as crg
+from verify.regression import design_law as dl
 from verify.regression.golden import GoldenResult, compare_golden, golden_text, read_golden
 from verify.sil.loop import CStepper, LoopRun, make_plant, prepare_links, run_loop, run_sil
 from verify.sil.scenarios import Scenario
@@ -96,7 +98,7 @@ def host_checks(probe: Probe, task: HostTask) -> dict:
     plant = make_plant(cfg)
     twin = make_twin(cfg, v.method, v.numeric_type)
     md = design_method(cfg, v.method, check=False, analyse=False)
-    tab = rg.RowTables.of(md)
+    tab = dl.RowTables.of(md)
     ob = None
     if task.regression and v.numeric_type != "fixed":  # fixed point: against the float64 design only
         other = "float64" if v.numeric_type == "float32" else "float32"
@@ -179,10 +181,10 @@ def _regress_fixed(cfg, md, tab, sc, plant, run, v, res: ScenarioResult, links, 
     res.per_step = fr.per_step_fixed(tab, fmt, qt, run.states, run.init_state, a.u_min, a.u_max)
     here = {"name": "C fixed", "run": _sil_as_loop(run, sc, fmt.u.lsb),
             "eps": fr.eps_of_fixed_run(tab, fmt, qt, run.states, run.init_state)}
-    dc = rg.design_controller(cfg, v.method, md)
+    dc = dl.design_controller(cfg, v.method, md)
     ld = run_loop(dc, plant, sc, u0=u0, y0=y0, real=np.float64, links=links)
-    design = {"name": "design", "run": ld, "eps": rg.eps_of_design_run(tab, ld.states, ld.rows)}
-    res.closed_loops = [rg.closed_loop(cfg, md, tab, sc, plant.kind, here, design)]
+    design = {"name": "design", "run": ld, "eps": crg.eps_of_design_run(tab, ld.states, ld.rows)}
+    res.closed_loops = [crg.closed_loop(cfg, md, tab, sc, plant.kind, here, design)]
 
 
 def _regress(cfg, md, tab, sc, plant, run, v, ob, res: ScenarioResult, links, u0, y0, a) -> None:
@@ -191,20 +193,20 @@ def _regress(cfg, md, tab, sc, plant, run, v, ob, res: ScenarioResult, links, u0
         return
     res.per_step = rg.per_step(tab, v.numeric_type, run.states, run.init_state, a.u_min, a.u_max)
     here = {"name": f"C {v.numeric_type}", "run": _sil_as_loop(run, sc),
-            "eps": rg.eps_of_c_run(tab, v.numeric_type, run.states, run.init_state)}
+            "eps": crg.eps_of_c_run(tab, v.numeric_type, run.states, run.init_state)}
     if ob is None:
         return
     real = np.float32 if ob.numeric_type == "float32" else np.float64
     lo = run_loop(CStepper(ob), plant, sc, u0=u0, y0=y0, real=real, links=links)
     res.per_step_other = rg.per_step(tab, ob.numeric_type, lo.states, lo.init_state, a.u_min, a.u_max)
     there = {"name": f"C {ob.numeric_type}", "run": lo,
-             "eps": rg.eps_of_c_run(tab, ob.numeric_type, lo.states, lo.init_state)}
-    dc = rg.design_controller(cfg, v.method, md)
+             "eps": crg.eps_of_c_run(tab, ob.numeric_type, lo.states, lo.init_state)}
+    dc = dl.design_controller(cfg, v.method, md)
     ld = run_loop(dc, plant, sc, u0=u0, y0=y0, real=np.float64, links=links)
-    design = {"name": "design", "run": ld, "eps": rg.eps_of_design_run(tab, ld.states, ld.rows)}
+    design = {"name": "design", "run": ld, "eps": crg.eps_of_design_run(tab, ld.states, ld.rows)}
     c32, c64 = (here, there) if v.numeric_type == "float32" else (there, here)
-    res.closed_loops = [rg.closed_loop(cfg, md, tab, sc, plant.kind, c32, c64),
-                        rg.closed_loop(cfg, md, tab, sc, plant.kind, c64, design)]
+    res.closed_loops = [crg.closed_loop(cfg, md, tab, sc, plant.kind, c32, c64),
+                        crg.closed_loop(cfg, md, tab, sc, plant.kind, c64, design)]
 
 
 def _coverage(vr: VariantResult, b, twin, md, cfg: Config, runs: dict, probe: Probe) -> None:

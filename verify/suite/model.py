@@ -9,6 +9,7 @@ from verify.binding.cbuild import DEFAULT_BUILD_ROOT
 from verify.binding.isolation import Fault, Timeout
 from verify.binding.twin import CVariant, Mismatch, VerifyError
 from verify.regression import bounds as rg
+from verify.regression import closed_loop as crg
 from verify.regression.golden import GOLDEN_DIR, GoldenResult
 from verify.sil.scenarios import LONG_RUN
 
@@ -33,7 +34,7 @@ class ScenarioResult:
     seconds: float
     per_step: rg.PerStep | None = None            # the folder's C against the design
     per_step_other: rg.PerStep | None = None      # the other real type (rendered) against the design
-    closed_loops: list[rg.ClosedLoop] = field(default_factory=list)
+    closed_loops: list[crg.ClosedLoop] = field(default_factory=list)
     arm: str = "not run"
     arm_ok: bool | None = None
 

@@ -17,8 +17,8 @@ from verify.regression.golden import golden_path
 from verify.sil.scenarios import default_scenarios
 from verify.suite.host import HostTask, host_checks
 from verify.suite.model import ScenarioResult, VariantResult, VerifyOptions, VerifyReport, one_line
-from verify.suite.target_checks import (arm_check, arm_tools, chosen_targets, cortex_m4_figures, object_rules, pil_check,
-                                        reset_args, structural_check)
+from verify.suite.target_checks import (arm_check, arm_tools, chosen_targets, cortex_m4_figures, object_rules,
+                                        pil_check, reset_args, structural_check)
 
 __all__ = ["verify_c_dir"]
 

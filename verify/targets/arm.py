@@ -95,7 +95,8 @@ TOOL_PACKAGES = {
     "gcc": "gcc",
     "cc": "gcc",
     "clang": "clang",
-    # the Cortex-M report and PIL (verify.targets.cortex_m4, .pil) and the static checks (verify.static) find their tools here too
+    # the Cortex-M report and PIL (verify.targets.cortex_m4, .pil) and the static checks (verify.static) find
+    # their tools here too
     "arm-none-eabi-nm": "binutils-arm-none-eabi",
     "arm-none-eabi-objdump": "binutils-arm-none-eabi",
     "qemu-system-arm": "qemu-system-arm",

@@ -149,7 +149,8 @@ def encode_stimulus(y, tau, new, r, *, u0: float = 0, y0: float = 0, real: str =
     if tau.size and (not np.issubdtype(tau.dtype, np.integer) or tau.min() < 0 or tau.max() > 65535):
         raise ValueError("tau must hold integers in 0..65535")
     if fixed:
-        return _encode_fixed(y, tau, new, r, fixed_count_arg("u0", u0, size), fixed_count_arg("y0", y0, size), size, state)
+        return _encode_fixed(y, tau, new, r, fixed_count_arg("u0", u0, size), fixed_count_arg("y0", y0, size), size,
+                             state)
     ftype = REALS[real][0]
     rec = np.zeros(len(y) + 1, dtype=_stimulus_dtype(real))
     rec[0] = (_KIND_RESET, 0, 0, ftype(u0), ftype(y0))
