@@ -4,7 +4,8 @@ A float variant's ECU value is the physical value (COMPU_METHOD IDENTICAL).
 A fixed-point variant stores counts: y and r of 2^−FRAC_Y, u and Δu of
 2^−FRAC_U, S and T of 2^−FRAC_S, R of 2^−FRAC_R (:mod:`codegen.design.fixed_formats`), so
 each family gets a LINEAR conversion, physical = 2^−f · counts, and its
-ranges are the word's, scaled.
+ranges are the word's, scaled. The integer fields of the instance and the
+outputs (bool, uint16_t, uint32_t) are :data:`INT_TYPES`.
 """
 
 from __future__ import annotations
@@ -12,9 +13,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["A2lNumbers", "numbers_of"]
+__all__ = ["A2lNumbers", "INT_TYPES", "numbers_of"]
 
-_DW_ATE_FLOAT, _DW_ATE_SIGNED = 0x04, 0x05
+_DW_ATE_BOOLEAN, _DW_ATE_FLOAT, _DW_ATE_SIGNED, _DW_ATE_UNSIGNED = 0x02, 0x04, 0x05, 0x07
+# C type of a header field -> (A2L data type, bytes, DWARF base-type encoding)
+INT_TYPES = {"uint16_t": ("UWORD", 2, _DW_ATE_UNSIGNED), "uint32_t": ("ULONG", 4, _DW_ATE_UNSIGNED),
+             "bool": ("UBYTE", 1, _DW_ATE_BOOLEAN)}
 _FLOAT = {"float32": ("FLOAT32_IEEE", "%15.9"), "float64": ("FLOAT64_IEEE", "%23.17")}
 _FIXED = {2: "SWORD", 4: "SLONG"}
 
