@@ -18,7 +18,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from _timing import best_of  # noqa: E402  (bench/ is on sys.path when run as a script)
 
 from codegen.model.plant import PlantModel  # noqa: E402
-from codegen.model.simulator import Simulator, reference_run  # noqa: E402
+from codegen.model.simulator import Simulator  # noqa: E402
+from codegen.model.simulator_reference import reference_run  # noqa: E402
 
 T = 1e-3
 SIGNALS = ("x", "P_R", "P_L", "x_p", "Q_L", "i")

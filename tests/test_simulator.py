@@ -1,4 +1,4 @@
-"""Tests for codegen.model.simulator: agreement with Radau, batches, stepping, chatter, inputs."""
+"""Tests for codegen.model.simulator and its kernels, tables and reference: agreement with Radau, batches, chatter."""
 
 import numpy as np
 import pytest
@@ -6,13 +6,9 @@ import scipy.signal
 
 from codegen.base.config import PlantParams
 from codegen.model.plant import I_I, I_PR, I_X, N_STATES, Phase, PlantModel
-from codegen.model.simulator import (
-    DEFAULT_N_SUB,
-    SimulationResult,
-    Simulator,
-    _tables,
-    reference_run,
-)
+from codegen.model.simulator import DEFAULT_N_SUB, SimulationResult, Simulator
+from codegen.model.simulator_reference import reference_run
+from codegen.model.simulator_tables import sub_step_tables
 
 T = 1e-3
 MODEL = PlantModel()
@@ -191,7 +187,7 @@ def test_literal_reading_diverges_in_discharging(sim):
 def test_tables_are_consistent():
     # e^{A h} = (e^{A h/2})², and Γ0 = A⁻¹ (Φ − I) on the voltage and affine inputs.
     h, m = T / DEFAULT_N_SUB, 8
-    PHI, G = _tables(MODEL, h, m)
+    PHI, G = sub_step_tables(MODEL, h, m)
     S = MODEL.state_scales
     for p in Phase:
         full = PHI[p, m] / S[:, None] * S[None, :]
