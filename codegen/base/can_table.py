@@ -59,8 +59,6 @@ def load_dbc(path: str | Path) -> tuple[CanMessage, ...]:
         bytes.  The message names the file and, where one is at fault, the
         message.
     """
-    import cantools  # deferred: only DBC users pay for the import
-
     from codegen.base.inputs import InputError, read_text_strict
     from codegen.base.limits import limit
 
@@ -70,6 +68,18 @@ def load_dbc(path: str | Path) -> tuple[CanMessage, ...]:
         text = read_text_strict(path, limit("DBC file"))
     except InputError as exc:
         raise CanError(str(exc)) from None
+    db = _parse_dbc(path, text)
+    if not db.messages:
+        raise CanError(f"{path}: holds no messages")
+    if len(db.messages) > limit("CAN messages"):
+        raise CanError(f"{path}: {len(db.messages)} messages is over the limit of {limit('CAN messages')} "
+                       f"(README, Limits)")
+    return arbitration_order([_dbc_message(path, msg) for msg in db.messages])
+
+
+def _parse_dbc(path: Path, text: str):
+    """The cantools database of ``text``; any failure, or a warning of its parser, is a one-line CanError."""
+    import cantools  # deferred: only DBC users pay for the import
     import logging
 
     logger = logging.getLogger("cantools")
@@ -90,35 +100,28 @@ def load_dbc(path: str | Path) -> tuple[CanMessage, ...]:
     if heard.messages:
         # e.g. two messages with one identifier: cantools keeps the last and warns.
         raise CanError(f"{path}: not a valid DBC file: {heard.messages[0]}")
-    if not db.messages:
-        raise CanError(f"{path}: holds no messages")
-    if len(db.messages) > limit("CAN messages"):
-        raise CanError(f"{path}: {len(db.messages)} messages is over the limit of {limit('CAN messages')} "
-                       f"(README, Limits)")
-    out = []
-    for msg in db.messages:
-        if getattr(msg, "is_fd", False):
-            raise CanError(
-                f"{path}: message {msg.name!r}: CAN FD frames are not covered by the analysis"
-            )
-        if msg.cycle_time is None or msg.cycle_time <= 0:
-            raise CanError(
-                f"{path}: message {msg.name!r}: no cycle time (GenMsgCycleTime); "
-                "the analysis needs every message to be periodic"
-            )
-        # DBC cycle times are in ms; divide exactly so 1 ms is exactly 0.001.
-        period = float(Fraction(msg.cycle_time) / 1000)
-        problem = message_problem(
-            msg.name, msg.frame_id, msg.length, period, 0.0, None, bool(msg.is_extended_frame)
+    return db
+
+
+def _dbc_message(path: Path, msg) -> CanMessage:
+    """One cantools message as a CanMessage: periodic, classic CAN, within the frame rules."""
+    if getattr(msg, "is_fd", False):
+        raise CanError(
+            f"{path}: message {msg.name!r}: CAN FD frames are not covered by the analysis"
         )
-        if problem is not None:
-            raise CanError(f"{path}: message {msg.name!r}: {problem[0]}: {problem[1]}")
-        out.append(
-            CanMessage(
-                msg.name, msg.frame_id, msg.length, period, extended=bool(msg.is_extended_frame)
-            )
+    if msg.cycle_time is None or msg.cycle_time <= 0:
+        raise CanError(
+            f"{path}: message {msg.name!r}: no cycle time (GenMsgCycleTime); "
+            "the analysis needs every message to be periodic"
         )
-    return arbitration_order(out)
+    # DBC cycle times are in ms; divide exactly so 1 ms is exactly 0.001.
+    period = float(Fraction(msg.cycle_time) / 1000)
+    problem = message_problem(
+        msg.name, msg.frame_id, msg.length, period, 0.0, None, bool(msg.is_extended_frame)
+    )
+    if problem is not None:
+        raise CanError(f"{path}: message {msg.name!r}: {problem[0]}: {problem[1]}")
+    return CanMessage(msg.name, msg.frame_id, msg.length, period, extended=bool(msg.is_extended_frame))
 
 
 _TABLE_KEYS = ("bit_rate", "frame_bits_paper", "dbc", "messages", "sensor", "actuator")
