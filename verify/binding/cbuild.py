@@ -229,31 +229,9 @@ def build_module(c_dir: Path | str, *, prefixes: list[str] | None = None,
         raise FileNotFoundError(f"{c_dir}: no generated C (<prefix>.h, .c and _tables.c)")
     cc = cc or os.environ.get("CC") or "cc"
 
-    headers, sources, cdefs = {}, {}, []
-    for p in prefixes:
-        for name in (f"{p}.h", f"{p}_tables.h"):
-            path = c_dir / name
-            if path.is_file():
-                headers[name] = path.read_bytes()
-        for name in (f"{p}.c", f"{p}_tables.c"):
-            path = c_dir / name
-            try:
-                sources[name] = path.read_bytes()
-            except OSError as exc:
-                raise CBuildError(f"cannot read {path}: {exc.strerror or exc}") from None
-        if f"{p}.h" not in headers:
-            raise CBuildError(f"{c_dir / (p + '.h')}: missing public header")
-        cdefs.append(cdef_from_header(headers[f"{p}.h"].decode("utf-8")))
+    headers, sources, cdefs = _read_generated(c_dir, prefixes)
     extras = tuple(extra_sources)
-    names = [e.name for e in extras]
-    if len(set(names)) != len(names) or any(not re.fullmatch(r"[A-Za-z0-9_.-]+", n) for n in names):
-        raise CBuildError(f"extra sources need unique plain names (got {names})")
-    extra_text = {}
-    for e in extras:
-        try:
-            extra_text[e.name] = Path(e.source).read_bytes()
-        except OSError as exc:
-            raise CBuildError(f"cannot read {e.source}: {exc.strerror or exc}") from None
+    extra_text = _read_extras(extras)
     cdef = "".join(cdefs) + "".join(e.cdef for e in extras)
     flags = OPT_FLAGS + STRICT_FLAGS + tuple(extra_flags)
     ext = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
@@ -276,6 +254,40 @@ def build_module(c_dir: Path | str, *, prefixes: list[str] | None = None,
     if not so_path.is_file():
         _compile(c_dir, prefixes, cdef, flags, cc, module_name, ext, build_root, final_dir, extras)
     return _load(module_name, so_path)
+
+
+def _read_generated(c_dir: Path, prefixes: list[str]) -> tuple[dict[str, bytes], dict[str, bytes], list[str]]:
+    """(headers, sources, one cdef per prefix) of the generated C: the bytes that go into the build and its key."""
+    headers, sources, cdefs = {}, {}, []
+    for p in prefixes:
+        for name in (f"{p}.h", f"{p}_tables.h"):
+            path = c_dir / name
+            if path.is_file():
+                headers[name] = path.read_bytes()
+        for name in (f"{p}.c", f"{p}_tables.c"):
+            path = c_dir / name
+            try:
+                sources[name] = path.read_bytes()
+            except OSError as exc:
+                raise CBuildError(f"cannot read {path}: {exc.strerror or exc}") from None
+        if f"{p}.h" not in headers:
+            raise CBuildError(f"{c_dir / (p + '.h')}: missing public header")
+        cdefs.append(cdef_from_header(headers[f"{p}.h"].decode("utf-8")))
+    return headers, sources, cdefs
+
+
+def _read_extras(extras: tuple[ExtraSource, ...]) -> dict[str, bytes]:
+    """The verifier-side sources' bytes by name; CBuildError on names that are not unique and plain."""
+    names = [e.name for e in extras]
+    if len(set(names)) != len(names) or any(not re.fullmatch(r"[A-Za-z0-9_.-]+", n) for n in names):
+        raise CBuildError(f"extra sources need unique plain names (got {names})")
+    extra_text = {}
+    for e in extras:
+        try:
+            extra_text[e.name] = Path(e.source).read_bytes()
+        except OSError as exc:
+            raise CBuildError(f"cannot read {e.source}: {exc.strerror or exc}") from None
+    return extra_text
 
 
 def _compile(c_dir: Path, prefixes: list[str], cdef: str, flags: tuple[str, ...], cc: str,

@@ -330,97 +330,125 @@ def run_isolated(fn: Callable[..., Any], *args, timeout: Timeout | None = None, 
     t0 = time.monotonic()
     proc.start()
     child_conn.close()
-    out = Outcome()
-    phase, t_phase = Phase("start"), time.monotonic()
-    layouts: dict[int, tuple] = {}
-    error = None
-    done = False
-
-    def take(msg) -> None:
-        nonlocal phase, t_phase, error, done
-        kind = msg[0]
-        if kind == "ready":
-            conn.send((fn, args))
-        elif kind == "phase":
-            phase, t_phase = msg[1], time.monotonic()
-        elif kind == "layout":
-            layouts[msg[1]] = msg[2:]
-        elif kind == "part":
-            out.parts.append((msg[1], msg[2]))
-        elif kind == "result":
-            out.result, done = msg[1], True
-        elif kind == "error":
-            error, done = msg[1:], True
-
-    def drain() -> bool:
-        """Read every message already sent; False once the child's end is closed."""
-        try:
-            while conn.poll():
-                take(conn.recv())
-                if done:
-                    return True
-        except (EOFError, OSError):
-            return False
-        return True
-
+    w = _Watch(conn, fn, args)
     try:
-        while not done:
-            ready = wait([conn, proc.sentinel], timeout=poll)
-            if conn in ready:
-                if not drain():
-                    break
-                continue
-            if proc.sentinel in ready:
-                drain()
-                break
-            if time.monotonic() - t_phase > timeout.budget(phase.samples):
-                drain()
-                if done or time.monotonic() - t_phase <= timeout.budget(phase.samples):
-                    continue
-                proc.kill()
-                proc.join()
-                elapsed = time.monotonic() - t_phase
-                out.seconds = time.monotonic() - t0
-                out.fault = _fault("timeout", f"timeout after {elapsed:.1f} s ({timeout.describe(phase.samples)})",
-                                   phase, raw, layouts, out.seconds)
-                return out
-        if done:
-            proc.join(timeout.base)
-            if proc.is_alive():  # it sent everything but does not end: killed like a hang
-                proc.kill()
-                proc.join()
-                phase = Phase("exit", "after its result")
-                out.fault = Fault("timeout", f"timeout after {timeout.base:g} s", phase, seconds=time.monotonic() - t0)
-        else:
-            proc.join()
+        if _watch(w, proc, timeout, poll, raw, t0):
+            return w.out
+        _await_exit(w, proc, timeout, t0)
     finally:
         if proc.is_alive():
             proc.kill()
             proc.join()
         conn.close()
-    out.seconds = time.monotonic() - t0
-    if error is not None:
-        exc, text = error
+    w.out.seconds = time.monotonic() - t0
+    return _conclude(w, proc.exitcode, fn, raw)
+
+
+class _Watch:
+    """The parent's side of one child: what it sent so far, and the phase it is in since when."""
+
+    def __init__(self, conn, fn: Callable[..., Any], args: tuple) -> None:
+        self.conn, self.fn, self.args = conn, fn, args
+        self.out = Outcome()
+        self.phase, self.t_phase = Phase("start"), time.monotonic()
+        self.layouts: dict[int, tuple] = {}
+        self.error = None
+        self.done = False
+
+    def take(self, msg) -> None:
+        kind = msg[0]
+        if kind == "ready":
+            self.conn.send((self.fn, self.args))
+        elif kind == "phase":
+            self.phase, self.t_phase = msg[1], time.monotonic()
+        elif kind == "layout":
+            self.layouts[msg[1]] = msg[2:]
+        elif kind == "part":
+            self.out.parts.append((msg[1], msg[2]))
+        elif kind == "result":
+            self.out.result, self.done = msg[1], True
+        elif kind == "error":
+            self.error, self.done = msg[1:], True
+
+    def drain(self) -> bool:
+        """Read every message already sent; False once the child's end is closed."""
+        try:
+            while self.conn.poll():
+                self.take(self.conn.recv())
+                if self.done:
+                    return True
+        except (EOFError, OSError):
+            return False
+        return True
+
+    def over_budget(self, timeout: Timeout) -> bool:
+        return time.monotonic() - self.t_phase > timeout.budget(self.phase.samples)
+
+
+def _watch(w: _Watch, proc, timeout: Timeout, poll: float, raw, t0: float) -> bool:
+    """Read the child's messages until it is done or gone; True when a phase overran and the child was killed."""
+    conn = w.conn
+    while not w.done:
+        ready = wait([conn, proc.sentinel], timeout=poll)
+        if conn in ready:
+            if not w.drain():
+                break
+            continue
+        if proc.sentinel in ready:
+            w.drain()
+            break
+        if w.over_budget(timeout):
+            w.drain()
+            if w.done or not w.over_budget(timeout):
+                continue
+            proc.kill()
+            proc.join()
+            elapsed = time.monotonic() - w.t_phase
+            w.out.seconds = time.monotonic() - t0
+            w.out.fault = _fault("timeout", f"timeout after {elapsed:.1f} s ({timeout.describe(w.phase.samples)})",
+                                 w.phase, raw, w.layouts, w.out.seconds)
+            return True
+    return False
+
+
+def _await_exit(w: _Watch, proc, timeout: Timeout, t0: float) -> None:
+    """Wait for the child to end: a child that sent its result gets ``timeout.base`` seconds, then is killed."""
+    if w.done:
+        proc.join(timeout.base)
+        if proc.is_alive():  # it sent everything but does not end: killed like a hang
+            proc.kill()
+            proc.join()
+            w.phase = Phase("exit", "after its result")
+            w.out.fault = Fault("timeout", f"timeout after {timeout.base:g} s", w.phase,
+                                seconds=time.monotonic() - t0)
+    else:
+        proc.join()
+
+
+def _conclude(w: _Watch, code: int | None, fn: Callable[..., Any], raw) -> Outcome:
+    """The outcome of an ended child: its exception re-raised, its result, or the fault its exit status says."""
+    out = w.out
+    if w.error is not None:
+        exc, text = w.error
         if hasattr(exc, "add_note"):
             exc.add_note("in the isolated child process:\n" + text.rstrip())
         raise exc
-    code = proc.exitcode
     if code is not None and code < 0:
         kind, detail = "signal", _signal_name(code)
     else:
         kind, detail = "exit", f"exit status {code}"
-    if done:
+    if w.done:
         # A child that crashes while it ends (heap corruption found by free(), say) had C write where it
         # must not: the result stands, and so does the fault.
         if out.fault is None and code != 0:
             out.fault = Fault(kind, detail, Phase("exit", "after its result"), seconds=out.seconds)
         return out
-    if phase.kind == "start":
+    if w.phase.kind == "start":
         raise IsolationError(
             f"the child process for {getattr(fn, '__qualname__', fn)} ended ({detail}) before it ran anything; "
             "its stderr is above (a script that verifies must guard its top level with "
             "`if __name__ == '__main__':`, the child imports it)")
-    out.fault = _fault(kind, detail, phase, raw, layouts, out.seconds)
+    out.fault = _fault(kind, detail, w.phase, raw, w.layouts, out.seconds)
     return out
 
 

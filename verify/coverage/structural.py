@@ -165,30 +165,20 @@ def structural_coverage(c_dir: Path | str, prefix: str, numeric_type: str | None
     if not stimuli:
         raise ValueError("no vectors to measure coverage on")
     work = Path(work_dir).resolve()
-
     gcc_path, gcov, tools = _gcc_tools(gcc)
-    flags = {"gcc": BRANCH_FLAGS}
-    llvm = None
-    if mcdc:
-        llvm = _llvm_tools(clang, llvm_profdata, llvm_cov, tools)
-        flags["clang"] = MCDC_FLAGS
-
+    llvm = _llvm_tools(clang, llvm_profdata, llvm_cov, tools) if mcdc else None
+    flags = {"gcc": BRANCH_FLAGS, **({"clang": MCDC_FLAGS} if mcdc else {})}
     gbuild = build_instrumented(gcc_path, tools["gcc"], BRANCH_FLAGS, ("--coverage",), c_dir, prefix, real, work,
                                 "gcov")
     gouts, gdata = gcov_measure(gbuild, stimuli, gcov, c_dir, names, timeout)
     lt, lc, bt, bc, ul, ub, no_code = parse_gcovr(gdata, c_dir, names)
-
-    decisions = None
-    agree, why = None, None
-    if llvm is not None:
-        decisions, agree, why = _mcdc(llvm, tools, c_dir, prefix, real, work, stimuli, gouts, names, timeout)
-
+    decisions, agree, why = (None, None, None) if llvm is None else _mcdc(llvm, tools, c_dir, prefix, real, work,
+                                                                          stimuli, gouts, names, timeout)
     return StructuralReport(
         prefix=prefix, numeric_type=real, files=tuple(names), vectors=len(stimuli),
         samples=sum(n for _, _, n in stimuli), lines_total=lt, lines_covered=lc, branches_total=bt,
         branches_covered=bc, uncovered_lines=ul, uncovered_branches=ub, decisions=decisions, no_code=no_code,
-        tools=tools,
-        flags=flags, outputs_agree=agree, disagreement=why, seconds=time.perf_counter() - t0)
+        tools=tools, flags=flags, outputs_agree=agree, disagreement=why, seconds=time.perf_counter() - t0)
 
 
 def _gcc_tools(gcc: str) -> tuple[str, str, dict[str, str]]:

@@ -249,59 +249,84 @@ def build_pil(c_dir: Path | str, prefix: str, target: Target | str, real: str | 
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=work_dir))
     try:
         what = f"{prefix} ({real}) for {target.name}"
-        objects, stack, callees = {}, {}, {}
-        for src in (c_dir / f"{prefix}.c", c_dir / f"{prefix}_tables.c"):
-            obj = tmp / (src.stem + ".o")
-            run_tool([cc, *flags, *REPORT_FLAGS, "-I", str(c_dir), "-c", str(src), "-o", str(obj)],
-                     f"compiling {src} for {target.name}")
-            objects[obj.name] = parse_size_sections(run_tool([size, "-A", str(obj)], f"measuring {obj.name}").stdout)
-            su, ci = obj.with_suffix(".su"), obj.with_suffix(".ci")
-            for line in (su.read_text().splitlines() if su.is_file() else ()):
-                m = STACK_USAGE_LINE.match(line)
-                if m:
-                    stack[m["fn"]] = (int(m["n"]), m["kind"])
-            for src_fn, dst in (CALLGRAPH_EDGE.findall(ci.read_text()) if ci.is_file() else ()):
-                if dst not in callees.setdefault(src_fn, []):
-                    callees[src_fn].append(dst)
+        objects, stack, callees = _compile_measured(cc, size, flags, c_dir, prefix, tmp, target)
         if f"{prefix}_step" not in stack:
             raise RunnerError(f"no stack-usage figure for {prefix}_step in the .su files of {what}")
-        support = []
-        for src in (RUNNER_SOURCE, STARTUP_SOURCE, PROBE_SOURCE):
-            obj = tmp / (src.stem + ".o")
-            run_tool([cc, *flags, *defines, "-I", str(c_dir), "-c", str(src), "-o", str(obj)],
-                     f"compiling {src.name} for {target.name}")
-            support.append(obj)
-        ld = tmp / "link.ld"
-        ld.write_text(_linker_script(target), encoding="utf-8")
-        elf = tmp / "pil.elf"
-        run_tool([cc, *target.cpu_flags, *SPECS, "-nostartfiles", "-T", str(ld), f"-Wl,--wrap={prefix}_step",
-                  "-Wl,-Map=" + str(tmp / "pil.map"),
-                  *map(str, support), str(tmp / f"{prefix}.o"), str(tmp / f"{prefix}_tables.o"), "-o", str(elf)],
-                 f"linking the image of {what}")
-        syms = _symbols(nm, elf)
-        if f"{prefix}_step" not in syms:
-            raise RunnerError(f"{elf}: no symbol {prefix}_step")
-        step_addr, step_size = syms[f"{prefix}_step"]
-        sites = _call_sites(objdump, elf, f"{prefix}_step")
-        if len(sites) != 1:
-            raise RunnerError(f"{elf}: expected one call of {prefix}_step (from the probe), found {len(sites)}")
+        elf = _link_image(cc, flags, defines, c_dir, prefix, tmp, target, what)
+        step_addr, step_size, return_address = _step_site(nm, objdump, elf, prefix)
         meta = {
             "prefix": prefix, "real": real, "compiler": compiler.splitlines()[0], "flags": list(flags),
-            "step_address": step_addr, "step_size": step_size, "return_address": sites[0][0] + sites[0][1],
+            "step_address": step_addr, "step_size": step_size, "return_address": return_address,
             "objects": {k: asdict(v) for k, v in objects.items()},
             "stack": {k: list(v) for k, v in stack.items()},
             "callees": callees,
         }
         (tmp / "meta.json").write_text(json.dumps(meta, indent=1, sort_keys=True), encoding="utf-8")
-        try:
-            os.replace(tmp, out)
-        except OSError:  # built meanwhile by another process: keep theirs
-            if not (out / "meta.json").is_file():
-                raise
+        _install(tmp, out)
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
     return _load(out, target)
+
+
+def _install(tmp: Path, out: Path) -> None:
+    """Rename the complete build folder ``tmp`` to ``out`` (a build folder is complete or absent)."""
+    try:
+        os.replace(tmp, out)
+    except OSError:  # built meanwhile by another process: keep theirs
+        if not (out / "meta.json").is_file():
+            raise
+
+
+def _compile_measured(cc: str, size: str, flags: tuple[str, ...], c_dir: Path, prefix: str, tmp: Path,
+                      target: Target) -> tuple[dict, dict, dict]:
+    """Compile the two generated files into ``tmp``; (their section sizes, stack use per function, callees)."""
+    objects, stack, callees = {}, {}, {}
+    for src in (c_dir / f"{prefix}.c", c_dir / f"{prefix}_tables.c"):
+        obj = tmp / (src.stem + ".o")
+        run_tool([cc, *flags, *REPORT_FLAGS, "-I", str(c_dir), "-c", str(src), "-o", str(obj)],
+                 f"compiling {src} for {target.name}")
+        objects[obj.name] = parse_size_sections(run_tool([size, "-A", str(obj)], f"measuring {obj.name}").stdout)
+        su, ci = obj.with_suffix(".su"), obj.with_suffix(".ci")
+        for line in (su.read_text().splitlines() if su.is_file() else ()):
+            m = STACK_USAGE_LINE.match(line)
+            if m:
+                stack[m["fn"]] = (int(m["n"]), m["kind"])
+        for src_fn, dst in (CALLGRAPH_EDGE.findall(ci.read_text()) if ci.is_file() else ()):
+            if dst not in callees.setdefault(src_fn, []):
+                callees[src_fn].append(dst)
+    return objects, stack, callees
+
+
+def _link_image(cc: str, flags: tuple[str, ...], defines: tuple[str, ...], c_dir: Path, prefix: str, tmp: Path,
+                target: Target, what: str) -> Path:
+    """Compile the runner, startup and probe, and link them with the generated objects into ``tmp/pil.elf``."""
+    support = []
+    for src in (RUNNER_SOURCE, STARTUP_SOURCE, PROBE_SOURCE):
+        obj = tmp / (src.stem + ".o")
+        run_tool([cc, *flags, *defines, "-I", str(c_dir), "-c", str(src), "-o", str(obj)],
+                 f"compiling {src.name} for {target.name}")
+        support.append(obj)
+    ld = tmp / "link.ld"
+    ld.write_text(_linker_script(target), encoding="utf-8")
+    elf = tmp / "pil.elf"
+    run_tool([cc, *target.cpu_flags, *SPECS, "-nostartfiles", "-T", str(ld), f"-Wl,--wrap={prefix}_step",
+              "-Wl,-Map=" + str(tmp / "pil.map"),
+              *map(str, support), str(tmp / f"{prefix}.o"), str(tmp / f"{prefix}_tables.o"), "-o", str(elf)],
+             f"linking the image of {what}")
+    return elf
+
+
+def _step_site(nm: str, objdump: str, elf: Path, prefix: str) -> tuple[int, int, int]:
+    """(address and size of ``<prefix>_step``, the return address of its one call, from the probe)."""
+    syms = _symbols(nm, elf)
+    if f"{prefix}_step" not in syms:
+        raise RunnerError(f"{elf}: no symbol {prefix}_step")
+    step_addr, step_size = syms[f"{prefix}_step"]
+    sites = _call_sites(objdump, elf, f"{prefix}_step")
+    if len(sites) != 1:
+        raise RunnerError(f"{elf}: expected one call of {prefix}_step (from the probe), found {len(sites)}")
+    return step_addr, step_size, sites[0][0] + sites[0][1]
 
 
 def build_plugin(work_dir: Path | str = DEFAULT_WORK_DIR, *, cc: str = HOST_CC) -> Path:
