@@ -75,3 +75,14 @@ def test_the_shipped_data_is_package_data():
         assert package_path("codegen.configs", name).read_bytes() == (ROOT / "configs" / name).read_bytes()
     assert package_path("verify", "runner", "runner.c").is_file()
     assert package_path("verify", "golden", "dq250__clutch_gpc.csv").is_file()
+
+
+def test_every_package_is_in_the_wheel():
+    # The wheel lists its packages (two of them are folders mapped into the library); a package
+    # missing from the list would install without it, which only the wheel smoke would show.
+    import tomllib
+
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {".".join(p.parent.relative_to(ROOT).parts) for pkg in PACKAGES for p in (ROOT / pkg).rglob("__init__.py")}
+    assert found - listed == set(), "add these packages to [tool.setuptools] packages in pyproject.toml"
+    assert {"codegen.emit.templates", "codegen.configs"} <= listed
