@@ -16,6 +16,10 @@ def cmd_verify(args) -> int:
     from codegen.base.limits import check_flag
 
     cfg = load(args)
+    if args.log is not None:
+        return _verify_log(args, cfg)
+    if args.log_map is not None or args.log_c:
+        raise CodegenError("--log-map and --log-c: only with --log FILE")
     if args.elf is not None or args.hex is not None:
         return _verify_image(args, cfg)
     if args.long < 0:
@@ -81,6 +85,23 @@ def _verify_image(args, cfg) -> int:
     return EXIT_OK if rep.ok else EXIT_FAIL
 
 
+def _verify_log(args, cfg) -> int:
+    # Log mode: an ECU's recorded log against the twin (and with --log-c the C); no SIL run.
+    from codegen.base.files import check_output, write_files_atomic
+    from verify.replay.log import parse_log_map
+    from verify.replay.report import log_report_files, summary_line
+    from verify.replay.run import check_log
+
+    mapping = parse_log_map(args.log_map)
+    check_output(args.out, folder=True)
+    chk = check_log(cfg, args.log, args.c_dir, mapping=mapping, with_c=args.log_c)
+    files = log_report_files(chk, args.out)
+    print(summary_line(chk))
+    write_files_atomic(files)
+    print(f"wrote {', '.join(str(p) for p in files)}")
+    return EXIT_OK if chk.ok else EXIT_FAIL
+
+
 def register(add) -> None:
     """Add `codegen verify` to the command line (``add`` as in :mod:`codegen.cli`)."""
     p = add("verify", cmd_verify, "verify the generated C bit for bit against the design in closed loop")
@@ -112,3 +133,11 @@ def register(add) -> None:
                    help="image mode: an Intel HEX or S-record file of the calibration area (as INCA/CANape write it)")
     p.add_argument("--table-address", default=None, metavar="ADDR",
                    help="where the table starts in --hex (default: the --elf symbol, else the file's lowest address)")
+    p.add_argument("--log", type=Path, default=None, metavar="FILE",
+                   help="log mode: check an ECU's recorded log (CSV or MDF4: y, r, tau, new_measurement, u, status) "
+                        "bit for bit against the twin of the --c-dir variant; writes log_report.md and a figure "
+                        "(no SIL run)")
+    p.add_argument("--log-map", default=None, metavar="NAME=COLUMN,...",
+                   help="log mode: the log's column or channel name for a log name, e.g. y=sensor,u=cmd")
+    p.add_argument("--log-c", action="store_true",
+                   help="log mode: also replay the log through the generated C (cffi)")
