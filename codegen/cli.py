@@ -101,6 +101,8 @@ def cmd_identify(args) -> int:
         print(f"codegen: error: {where}: identify would overwrite the config it reads ({out}); name another file",
               file=sys.stderr)
         return EXIT_USAGE
+    if args.data:
+        return _identify_data(args, cfg, out)
     from codegen.base.files import check_output
 
     check_output(out, folder=False)
@@ -108,6 +110,29 @@ def cmd_identify(args) -> int:
     print(result.report())
     write_text_atomic(out, identified_config_text(cfg, result))
     print(f"wrote {out}")
+    return EXIT_OK
+
+
+def _identify_data(args, cfg, out: Path) -> int:
+    """identify --data: the recording's identification, one library call."""
+    from codegen.model.data_ident import DataIdentOptions
+    from codegen.study.identify_report import run_identify_data
+
+    if len(args.data) > 2:
+        raise CodegenError(f"--data: given {len(args.data)} times; one file (split) or two (estimation, validation)")
+    if args.op_window < 1:
+        raise CodegenError(f"--op-window: must be >= 1 (got {args.op_window})")
+    names = cfg.ident_data
+    ident = cfg.identification
+    opts = DataIdentOptions(
+        data=tuple(str(p) for p in args.data),
+        names=(args.t_channel or names.t, args.u_channel or names.u, args.y_channel or names.y),
+        split=names.split, op_window=args.op_window, detrend=args.detrend, search=not args.no_search,
+        orders=(ident.na, ident.nb, ident.nk))
+    summary, warnings_ = run_identify_data(cfg, opts, out, args.report)
+    for w in warnings_:
+        warn(w)
+    print(summary)
     return EXIT_OK
 
 
@@ -385,6 +410,19 @@ def _add_design_commands(add) -> None:
     p.add_argument("--out", type=Path, default=None, metavar="FILE",
                    help="config to write (default: compare.identified_config of --config, relative to its "
                         "folder, else <config>_identified.toml beside it)")
+    p.add_argument("--data", type=Path, action="append", default=None, metavar="FILE",
+                   help="identify from a bench recording (CSV with a header row, or MDF4) instead of the simulator; "
+                        "twice: the first for estimation, the second for validation")
+    for sig, what in (("t", "time (MDF: default the master)"), ("u", "input, V"), ("y", "output, m")):
+        p.add_argument(f"--{sig}-channel", default=None, metavar="NAME",
+                       help=f"column or channel of the {what} (default: identification.data.{sig}, else {sig})")
+    p.add_argument("--op-window", type=int, default=100, metavar="N",
+                   help="with --data: the operating point is the mean of the first N samples of each file (default: 100)")
+    p.add_argument("--detrend", action="store_true", help="with --data: remove a least-squares line from y")
+    p.add_argument("--no-search", action="store_true",
+                   help="with --data: fit the orders of [identification] only (default: search na, nb 1..4, nk 1..3)")
+    p.add_argument("--report", type=Path, default=Path("identify_report"), metavar="DIR",
+                   help="with --data: the report folder (default: identify_report)")
 
 
 def _add_study_commands(add) -> None:

@@ -30,6 +30,7 @@ __all__ = [
     "PlantParams",
     "ModelSpec",
     "IdentSpec",
+    "IdentDataSpec",
     "GpcSpec",
     "ActuatorSpec",
     "CodegenSpec",
@@ -192,6 +193,19 @@ class IdentSpec:
     nk: int = 1
     settle_time: float = 0.5
     validation_seed: int = 7
+
+
+@dataclass(frozen=True)
+class IdentDataSpec:
+    """``[identification.data]``: the channels of a bench recording (``codegen identify --data``).
+
+    ``split`` is the fraction of a single recording used for estimation (the first part).
+    """
+
+    t: str = "t"
+    u: str = "u"
+    y: str = "y"
+    split: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -386,6 +400,8 @@ class Config:
     T: float = 1e-3
     model: ModelSpec = field(default_factory=ModelSpec)
     identification: IdentSpec = field(default_factory=IdentSpec)
+    # Left out of repr: the campaign digest is the repr of the config, and recordings do not change a campaign.
+    ident_data: IdentDataSpec = field(default_factory=IdentDataSpec, repr=False)
     gpc: GpcSpec = field(default_factory=GpcSpec)
     actuator: ActuatorSpec = field(default_factory=ActuatorSpec)
     codegen: CodegenSpec = field(default_factory=CodegenSpec)
@@ -497,7 +513,9 @@ def parse_config(data: dict, source: str = "<config>") -> Config:
         plant=_build(PlantParams, data.get("plant", {}), where, "plant"),
         T=T,
         model=_build(ModelSpec, data.get("model", {}), where, "model"),
-        identification=_build(IdentSpec, data.get("identification", {}), where, "identification"),
+        identification=_build(IdentSpec, _without(data.get("identification", {}), "data"), where, "identification"),
+        ident_data=_build(IdentDataSpec, _table(data.get("identification", {}), "data"), where,
+                          "identification.data"),
         gpc=_gpc_with_defaults(data.get("gpc", {}), data.get("model", {}), where),
         actuator=_build(ActuatorSpec, data.get("actuator", {}), where, "actuator"),
         codegen=_build(CodegenSpec, _without(data.get("codegen", {}), "fixed"), where, "codegen"),

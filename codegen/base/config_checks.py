@@ -104,6 +104,8 @@ def _check_identification(cfg, need: _Need) -> None:
          f"must be in 1..2^prbs_bits - 1 = {2 ** ident.prbs_bits - 1} (a PRBS register start; got "
          f"{ident.validation_seed})")
     need(ident.settle_time >= 0, "identification.settle_time", f"must be >= 0 (got {ident.settle_time!r})")
+    split = cfg.ident_data.split
+    need(0.0 < split < 1.0, "identification.data.split", f"must be in (0, 1) (got {split!r})")
 
 
 def _check_gpc(cfg, need: _Need) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from codegen.base.config import TOML_NAMES, Config
+from codegen.base.config import TOML_NAMES, Config, IdentDataSpec
 
 __all__ = ["config_to_toml"]
 
@@ -31,6 +31,8 @@ def config_to_toml(cfg: Config, header: str = "") -> str:
         lines.append("")
     sections = [
         ("plant", cfg.plant), ("model", cfg.model), ("identification", cfg.identification),
+        # Written only when set, so a config without recordings reads as before.
+        *([("identification.data", cfg.ident_data)] if cfg.ident_data != IdentDataSpec() else []),
         ("gpc", cfg.gpc), ("actuator", cfg.actuator), ("codegen", cfg.codegen),
         ("codegen.fixed", cfg.fixed), ("simulate", cfg.simulate), ("pi", cfg.pi), ("compare", cfg.compare),
         ("compare.spread", cfg.spread), ("requirements", cfg.requirements), ("tune", cfg.tune),

@@ -58,6 +58,8 @@ LIMITS: tuple[Limit, ...] = (
     Limit("simulate.duration", 1_000_000, "samples", "duration / T: the open-loop CSV is about 250 bytes a "
           "sample (250 MB at the bound)"),
     Limit("identification experiment", 1_000_000, "samples", "settle_time / T + (2^prbs_bits - 1) x bit_hold"),
+    Limit("recording samples", 10_000_000, "samples", "of a bench recording (codegen identify --data): 2.8 hours "
+          "at 1 kHz; a CSV is read with a cap of 64 bytes a sample"),
     Limit("compare.runs, --runs", 10_000, "runs", "Monte Carlo seeds; 1000 runs with the validation and "
           "spread took 3 minutes here"),
     Limit("compare.duration", 100_000, "samples", "duration / T of one comparison run"),

@@ -48,12 +48,15 @@ def identified_config(cfg: Config, result: IdentResult) -> Config:
     )
 
 
-def identified_config_text(cfg: Config, result: IdentResult) -> str:
-    """TOML text of :func:`identified_config` with a header saying where it came from."""
+def identified_config_text(cfg: Config, result: IdentResult, origin: str = "the simulator") -> str:
+    """TOML text of :func:`identified_config` with a header saying where it came from.
+
+    ``origin`` names the data in the header: the simulator's PRBS runs, or a bench recording.
+    """
     m = result.model
     header = (
         f"Identified by codegen identify from {cfg.source}: ARX({len(m.A) - 1}, {len(m.B)}, {m.nk})\n"
-        f"of the simulator around u0 = {result.u0:g} V, fit {result.fit_validation:.2f} % on validation data.\n"
+        f"of {origin} around u0 = {result.u0:g} V, fit {result.fit_validation:.2f} % on validation data.\n"
         "gpc: hc = na + 1, hi = d + 1, hp = d + hc as in the paper; lambda the smallest\n"
         "on a 1-2-5 grid with no overshoot for every delay and a compare.step that stays inside the\n"
         "actuator limits. Actuator limits: the\n"
