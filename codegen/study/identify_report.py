@@ -18,12 +18,13 @@ from codegen.design.identified import identified_config_text
 from codegen.model.data_ident import DataIdentOptions, DataIdentResult, identify_from_recordings
 from codegen.study.figures import png_bytes
 
-__all__ = ["REPORT_NAME", "FIG_VALIDATION", "FIG_RESIDUALS", "report_markdown", "fig_validation",
+__all__ = ["REPORT_NAME", "FIG_VALIDATION", "FIG_RESIDUALS", "PLOT_SAMPLES", "report_markdown", "fig_validation",
            "fig_residuals", "report_files", "run_identify_data"]
 
 REPORT_NAME = "identify_report.md"
 FIG_VALIDATION = "identify_validation.png"
 FIG_RESIDUALS = "identify_residuals.png"
+PLOT_SAMPLES = 5000  # samples of the validation data in its figure
 
 
 def _vec(xs) -> str:
@@ -112,14 +113,16 @@ def fig_validation(r: DataIdentResult, T: float) -> bytes:
     import matplotlib.pyplot as plt
 
     v = r.validation
-    t = (v.first + np.arange(v.y.size)) * T
+    n = min(v.y.size, PLOT_SAMPLES)  # a longer trace is a solid band at this size
+    t = (v.first + np.arange(n)) * T
     fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
-    axes[0].plot(t, v.y, color="k", lw=0.8, label="measured")
-    axes[0].plot(t, r.y_simulated, "--", color="C1", lw=0.8,
-                 label=f"ARX{r.chosen.orders}, fit {r.chosen.fit_validation:.2f} %")
+    axes[0].set_title(f"validation data: the first {n} of {v.y.size} samples")
+    axes[0].plot(t, v.y[:n], color="k", lw=0.8, label="measured")
+    axes[0].plot(t, r.y_simulated[:n], "--", color="C1", lw=0.8,
+                 label=f"ARX{r.chosen.orders}, fit {r.chosen.fit_validation:.2f} % (all samples)")
     axes[0].set_ylabel("y − y0 [m]")
     axes[0].legend(loc="best")
-    axes[1].step(t, v.u, where="post", color="C0", lw=0.8)
+    axes[1].step(t, v.u[:n], where="post", color="C0", lw=0.8)
     axes[1].set_ylabel("u − u0 [V]")
     axes[1].set_xlabel("t [s]")
     for ax in axes:
