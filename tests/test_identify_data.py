@@ -210,3 +210,30 @@ def test_identification_data_table_reads_back(cfg):
     assert again.ident_data.y == "x_p" and again.ident_data.split == 0.7
     assert parse_config(tomllib.loads(config_to_toml(again))) == again
     assert "[identification.data]" not in config_to_toml(cfg)  # written only when set
+
+
+def test_mdf_faults(config_file, clean, tmp_path, capsys, monkeypatch):
+    from asammdf import MDF, Signal
+
+    t, u, y = clean[0]
+    ragged = tmp_path / "ragged.mf4"
+    mdf = MDF(version="4.10")
+    mdf.append([Signal(u, t, name="u")], acq_name="a")
+    mdf.append([Signal(y[:-7], t[:-7], name="y")], acq_name="b")
+    mdf.save(ragged, overwrite=True)
+    mdf.close()
+    assert _fault(tmp_path, config_file, capsys, ragged) == (
+        f"{ragged}: channels of different lengths (t: {t.size}, u: {t.size}, y: {t.size - 7})")
+    small = _mdf(tmp_path / "small.mf4", t[:1100], u[:1100], y[:1100])
+    monkeypatch.setattr(recording, "limit", lambda name: 1000)
+    assert _fault(tmp_path, config_file, capsys, small) == (
+        f"{small}: 1,100 samples is over the limit of 1,000 samples (README, Limits)")
+
+
+def test_detrend_removes_a_sensor_drift(cfg, noisy, tmp_path):
+    t, u, y = noisy
+    path = _csv(tmp_path / "drift.csv", t, u, y + 2e-4 * t)  # 0.2 mm/s of drift
+    fits = [identify_from_recordings(DataIdentOptions(data=(str(path),), detrend=d), cfg.T).chosen.fit_validation
+            for d in (False, True)]
+    print(f"drifting recording: validation fit {fits[0]:.2f} % as is, {fits[1]:.2f} % detrended")
+    assert fits[1] > fits[0] + 5.0

@@ -148,7 +148,10 @@ def _read_mdf(path: Path, blob: bytes, names: tuple[str, str, str]) -> Recording
 def _mdf_signal(mdf, path: Path, name: str, available: list[str]):
     if name not in mdf.channels_db:
         raise RecordingError(f"{path}: no channel named {name!r} (available: {', '.join(available)})")
-    return mdf.get(name)
+    try:
+        return mdf.get(name)
+    except Exception as exc:  # e.g. the name in several groups: asammdf asks for a group index
+        raise RecordingError(f"{path}: channel {name!r}: {' '.join(str(exc).split())[:160]}") from None
 
 
 def check_recording(rec: Recording, T: float, names: tuple[str, str, str]) -> None:
