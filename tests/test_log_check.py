@@ -234,3 +234,66 @@ def test_a_log_map_renames_columns(cfg, c_log, tmp_path):
     path = tmp_path / "m.csv"
     path.write_text(text)
     assert check_log(cfg, path, GENERATED, mapping={"y": "sensor"}, build_root=BUILD_ROOT).ok
+
+
+class _Recalibrated:
+    """The ECU's controller continued, from row ``at`` on, by a C with another table (its state copied over)."""
+
+    def __init__(self, before: CLogStepper, after: CLogStepper, at: int):
+        self.before, self.after, self.at, self.k = before, after, at, 0
+
+    def init(self):
+        self.before.init()
+
+    def reset(self, u0, y0):
+        self.before.reset(u0, y0)
+
+    def step(self, y, tau, new, r):
+        if self.k == self.at:
+            self.after.b.inst_buf[:] = self.before.b.inst_buf[:]
+            self.before = self.after
+        self.k += 1
+        return self.before.step(y, tau, new, r)
+
+
+def _bump_every_s0(path: Path) -> None:
+    """S[0] of every row one ulp up: it multiplies y(k), so a moving y shows it (a steady one may absorb it)."""
+    def bump(m):
+        new = np.nextafter(F32(float.fromhex(m.group(2).rstrip("f"))), F32(np.inf))
+        return m.group(1) + c_real_literal(float(new), "float32")
+
+    text = path.read_text()
+    path.write_text(re.sub(r"(/\* S \*/\s*)(-?0x[0-9a-f.]+p[+-]\d+f)", bump, text))
+    assert path.read_text() != text
+
+
+def test_a_calibration_changed_mid_log_is_drift(cfg, twin, tmp_path):
+    sc0 = default_scenarios(cfg, only=("prbs",))[0]
+    bad_dir = shutil.copytree(GENERATED, tmp_path / "bad_c")
+    _bump_every_s0(bad_dir / "clutch_gpc_tables.c")
+    at = int(0.6 * sc0.n)
+    log = record_log(cfg, _Recalibrated(_c_stepper(GENERATED), _c_stepper(bad_dir), at), sc0, codec_of(twin))
+    good = record_log(cfg, _c_stepper(GENERATED), sc0, codec_of(twin))
+    expected = int(np.flatnonzero(good.u.view(np.uint32) != log.u.view(np.uint32))[0])
+    assert expected >= at
+    chk = _check(cfg, tmp_path, log)
+    assert chk.twin.first == expected and chk.twin.diagnosis.kind == "drift"
+
+
+# --- fixed point: counts --------------------------------------------------------------------
+
+def test_a_fixed_point_log_in_counts_agrees_and_one_count_off_fails(cfg, sc, tmp_path):
+    need_tool()
+    fixed_twin = make_twin(cfg, "gain_scheduled", "fixed")
+    binding = CBinding(build_module(GENERATED / "fixed", build_root=BUILD_ROOT), "clutch_gpc", "fixed")
+    log = record_log(cfg, CLogStepper(binding), sc, codec_of(fixed_twin))
+    assert log.u.dtype == np.int64 and "0x" not in log_csv_text(log)
+    path = tmp_path / "fixed.csv"
+    path.write_text(log_csv_text(log))
+    chk = check_log(cfg, path, GENERATED / "fixed", with_c=True, build_root=BUILD_ROOT)
+    assert chk.ok
+    u = log.u.copy()
+    u[999] += 1
+    path.write_text(log_csv_text(dataclasses.replace(log, u=u)))
+    chk = check_log(cfg, path, GENERATED / "fixed", build_root=BUILD_ROOT)
+    assert chk.twin.first == 999 and chk.twin.n_diff == 1

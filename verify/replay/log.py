@@ -13,7 +13,6 @@ A bad log raises :class:`LogError` with one line ``FILE: reason``.
 from __future__ import annotations
 
 import csv
-import io
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -128,16 +127,19 @@ def _csv_columns(path: Path, mapping: dict[str, str]) -> dict[str, tuple[list[st
         text = read_text_strict(path, LOG_CAP_BYTES)
     except Exception as exc:
         raise LogError(str(exc)) from None
-    lines = [ln for ln in text.splitlines()]
+    lines = text.splitlines()
     first = next((i for i, ln in enumerate(lines) if ln.strip() and not ln.lstrip().startswith("#")), None)
     if first is None:
         raise LogError(f"{path}: empty: no header line")
-    rows = list(csv.reader(io.StringIO("\n".join(lines[first:]))))
+    rows = list(csv.reader(lines[first:] if first else lines))
+    while rows and not any(c.strip() for c in rows[-1]):
+        rows.pop()  # trailing blank lines
     header = [h.strip() for h in rows[0]]
-    body = [(first + 2 + i, row) for i, row in enumerate(rows[1:]) if any(c.strip() for c in row)]
-    for line, row in body:
-        if len(row) != len(header):
-            raise LogError(f"{path}: line {line}: {len(row)} fields, the header has {len(header)}")
+    body = rows[1:]
+    width = len(header)
+    bad = next((i for i, row in enumerate(body) if len(row) != width), None)
+    if bad is not None:
+        raise LogError(f"{path}: line {first + 2 + bad}: {len(body[bad])} fields, the header has {width}")
     index = {}
     for name in REQUIRED + OPTIONAL:
         col = mapping.get(name, name)
@@ -147,7 +149,12 @@ def _csv_columns(path: Path, mapping: dict[str, str]) -> dict[str, tuple[list[st
             raise LogError(f"{path}: no column {col!r} ({name}); the header has {', '.join(header)}")
     if not body:
         raise LogError(f"{path}: no samples after the header")
-    return {name: ([row[j].strip() for _, row in body], first + 2) for name, j in index.items()}
+    columns = list(zip(*body))  # numpy and int() accept the spaces around a number
+    return {name: (list(columns[j]), first + 2) for name, j in index.items()}
+
+
+def _one_float(s: str) -> float:
+    return float.fromhex(s) if "0x" in s or "0X" in s else float(s)
 
 
 def _parse_floats(path: Path, name: str, strings: list[str], line0: int) -> np.ndarray:
@@ -156,18 +163,16 @@ def _parse_floats(path: Path, name: str, strings: list[str], line0: int) -> np.n
         return np.asarray(strings, dtype=np.float64)  # fast path: decimal only
     except ValueError:
         pass
-    out = np.empty(len(strings), dtype=np.float64)
-    for i, s in enumerate(strings):
+    try:
+        return np.fromiter(map(_one_float, strings), dtype=np.float64, count=len(strings))
+    except ValueError:
+        pass
+    for i, s in enumerate(strings):  # only to name the bad value's line
         try:
-            out[i] = float(s)
+            _one_float(s)
         except ValueError:
-            try:
-                if "0x" not in s.lower():  # fromhex reads "abc" as 0xabc: only C99 hex floats are hex
-                    raise ValueError(s)
-                out[i] = float.fromhex(s)
-            except ValueError:
-                raise LogError(f"{path}: line {line0 + i}: {name} = {s!r} is not a number") from None
-    return out
+            raise LogError(f"{path}: line {line0 + i}: {name} = {s!r} is not a number") from None
+    raise LogError(f"{path}: {name}: unreadable numbers")
 
 
 def _parse_ints(path: Path, name: str, strings: list[str], line0: int) -> np.ndarray:
