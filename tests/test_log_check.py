@@ -297,3 +297,46 @@ def test_a_fixed_point_log_in_counts_agrees_and_one_count_off_fails(cfg, sc, tmp
     path.write_text(log_csv_text(dataclasses.replace(log, u=u)))
     chk = check_log(cfg, path, GENERATED / "fixed", build_root=BUILD_ROOT)
     assert chk.twin.first == 999 and chk.twin.n_diff == 1
+
+
+# --- the command line's other errors ----------------------------------------------------------
+
+def test_log_flags_without_a_log_and_a_bad_map_are_one_line_errors(tmp_path, capsys, c_log):
+    assert main(["verify", "--config", str(CONFIG), "--log-c", "--out", str(tmp_path / "r")]) == 2
+    assert "only with --log" in capsys.readouterr().err
+    path = tmp_path / "log.csv"
+    path.write_text(log_csv_text(c_log))
+    assert main(["verify", "--config", str(CONFIG), "--log", str(path), "--log-map", "speed=v",
+                 "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--log-map: 'speed=v'" in err and "\n" not in err and not (tmp_path / "r").exists()
+
+
+def test_the_cli_exits_1_and_names_the_first_row(tmp_path, capsys, c_log):
+    u = c_log.u.copy()
+    u[42] = np.nextafter(u[42], F32(-np.inf))
+    path = tmp_path / "log.csv"
+    path.write_text(log_csv_text(dataclasses.replace(c_log, u=u)))
+    out = tmp_path / "rep"
+    assert main(["verify", "--config", str(CONFIG), "--log", str(path), "--out", str(out)]) == 1
+    text = (out / "log_report.md").read_text()
+    assert "1 of 3000 rows differ; the first is row 42" in text and "Diagnosis: unexplained" in text
+    assert "first at row 42" in capsys.readouterr().out
+
+
+def test_an_mdf_log_with_plain_names_and_a_not_mdf_file(cfg, c_log, tmp_path):
+    chans = tuple(Channel(name, "", np.asarray(v)) for name, v in
+                  (("y", c_log.y), ("r", c_log.r), ("tau", c_log.tau), ("new_measurement", c_log.new.astype(np.uint8)),
+                   ("u", c_log.u), ("status", c_log.status)))
+    data = mdf_bytes([TraceGroup("ecu", 0.001, chans)])
+    path = tmp_path / "plain.mf4"
+    # mdf_bytes names channels GROUP.NAME; the plain names come through --log-map.
+    path.write_bytes(data)
+    mapping = {n: f"ecu.{n}" for n in ("y", "r", "tau", "new_measurement", "u", "status")}
+    assert check_log(cfg, path, GENERATED, mapping=mapping, build_root=BUILD_ROOT).ok
+    with pytest.raises(LogError, match="no channel 'y' or 'task.in.y'"):
+        read_log(path, "float32")
+    broken = tmp_path / "broken.mf4"
+    broken.write_bytes(data[:200])
+    with pytest.raises(LogError, match=rf"^{re.escape(str(broken))}: "):
+        read_log(broken, "float32")

@@ -13,6 +13,9 @@ A bad log raises :class:`LogError` with one line ``FILE: reason``.
 from __future__ import annotations
 
 import csv
+import gc
+import io
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -110,12 +113,11 @@ def read_log(path: Path | str, numeric_type: str, mapping: dict[str, str] | None
     path = Path(path)
     mapping = dict(mapping or {})
     try:
-        head = read_capped(path, LOG_CAP_BYTES)[:8]
-    except VerifyError:
-        raise
+        blob = read_capped(path, LOG_CAP_BYTES)
     except Exception as exc:  # InputError, OSError: the one-line reason
         raise LogError(str(exc) if str(exc).startswith(str(path)) else f"{path}: {exc}") from None
-    columns = _mdf_columns(path, mapping) if head.startswith(b"MDF ") else _csv_columns(path, mapping)
+    columns = _mdf_columns(path, blob, mapping) if blob.startswith(b"MDF ") else _csv_columns(path, mapping)
+    del blob
     return _checked(path, columns, numeric_type)
 
 
@@ -193,14 +195,28 @@ def _parse_ints(path: Path, name: str, strings: list[str], line0: int) -> np.nda
 
 # --- MDF4 ------------------------------------------------------------------------------
 
-def _mdf_columns(path: Path, mapping: dict[str, str]) -> dict[str, np.ndarray]:
-    """Log name -> samples, by channel name: the --log-map name, the plain name, the A2L name."""
+def _open_mdf(path: Path, blob: bytes):
+    """asammdf's reader of ``blob`` (the bytes read under the cap), or the one-line reason it failed."""
     from asammdf import MDF
 
+    reason = None
+    hook = sys.unraisablehook
+    # The destructor of a half-read MDF object raises inside asammdf; the reason is said once, here.
+    sys.unraisablehook = lambda _u: None
     try:
-        mdf = MDF(str(path))
-    except Exception as exc:  # asammdf raises many kinds on a damaged file
-        raise LogError(f"{path}: not a readable MDF file: {' '.join(str(exc).split())}") from None
+        try:
+            return MDF(io.BytesIO(blob))
+        except Exception as exc:  # asammdf raises many kinds on a damaged file
+            reason = " ".join(str(exc).split()) or type(exc).__name__
+        gc.collect()
+    finally:
+        sys.unraisablehook = hook
+    raise LogError(f"{path}: not a readable MDF file: {reason}")
+
+
+def _mdf_columns(path: Path, blob: bytes, mapping: dict[str, str]) -> dict[str, np.ndarray]:
+    """Log name -> samples, by channel name: the --log-map name, the plain name, the A2L name."""
+    mdf = _open_mdf(path, blob)
     try:
         names = set(mdf.channels_db)
         out = {}
@@ -211,7 +227,10 @@ def _mdf_columns(path: Path, mapping: dict[str, str]) -> dict[str, np.ndarray]:
                 if name in REQUIRED or name in mapping:
                     raise LogError(f"{path}: no channel {' or '.join(repr(c) for c in cands)} ({name})")
                 continue
-            out[name] = np.asarray(mdf.get(hit, raw=True).samples)
+            try:
+                out[name] = np.asarray(mdf.get(hit, raw=True).samples)
+            except Exception as exc:  # e.g. a name in several groups: asammdf asks which one
+                raise LogError(f"{path}: channel {hit!r}: {' '.join(str(exc).split())}") from None
         return out
     finally:
         mdf.close()
