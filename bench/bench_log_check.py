@@ -10,7 +10,9 @@ Measured, one core, best of a few runs:
    one Python step per row: the one-log case; the array form pays off over many instances, not
    over the rows of one log, whose steps depend on each other);
 2. the same with the generated C through cffi (``--log-c``);
-3. reading the CSV (parse and checks).
+3. the array twin :class:`codegen.law.gpc_batch.BatchGpcController` with m = 1 (on the first
+   10^5 rows), to show why the scalar twin is the one used;
+4. reading the CSV (parse and checks).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from codegen.base.config import load_config  # noqa: E402
+from codegen.law.gpc_batch import BatchGpcController  # noqa: E402
 from verify.binding.cbuild import build_module  # noqa: E402
 from verify.binding.numeric import codec_of  # noqa: E402
 from verify.binding.twin import CBinding, make_twin  # noqa: E402
@@ -46,6 +49,20 @@ def _rate(label: str, n: int, fn, repeat: int = 2) -> float:
         best = min(best, time.perf_counter() - t0)
     print(f"{label:<44} {best:8.3f} s   {n / best:12,.0f} rows/s")
     return result
+
+
+def _batch_m1(twin, log, m: int) -> None:
+    # The array form with one instance: numpy per row costs more than it saves; checked bit for bit all the same.
+    b = BatchGpcController(twin, 1)
+    b.reset()
+    y, r = log.y[:m].reshape(m, 1), log.r[:m].reshape(m, 1)
+    tau, new = log.tau[:m].astype(np.uint16).reshape(m, 1), log.new[:m].reshape(m, 1)
+    u = np.empty(m, dtype=log.u.dtype)
+    st = np.empty(m, dtype=np.int64)
+    for i in range(m):
+        u[i] = b.step(y[i], tau[i], new[i], r[i])[0]
+        st[i] = b.out_status[0]
+    assert np.array_equal(u.view(np.uint32), log.u[:m].view(np.uint32)) and np.array_equal(st, log.status[:m])
 
 
 def main(n: int = 1_000_000) -> None:
@@ -70,6 +87,8 @@ def main(n: int = 1_000_000) -> None:
 
     _rate("replay + compare, scalar twin (GpcController)", log.n, lambda: check(TwinStepper(twin)))
     _rate("replay + compare, generated C (cffi)", log.n, lambda: check(CLogStepper(binding)))
+    m = min(log.n, 100_000)
+    _rate(f"array twin BatchGpcController, m = 1 ({m} rows)", m, lambda: _batch_m1(twin, log, m), repeat=1)
     print(f"numpy {np.__version__}, {log.n} rows agree bit for bit")
 
 
