@@ -340,3 +340,36 @@ def test_an_mdf_log_with_plain_names_and_a_not_mdf_file(cfg, c_log, tmp_path):
     broken.write_bytes(data[:200])
     with pytest.raises(LogError, match=rf"^{re.escape(str(broken))}: "):
         read_log(broken, "float32")
+
+
+# --- float64, and a log that starts with a reset -----------------------------------------------
+
+def test_a_float64_log_in_17_digit_decimals_agrees(cfg, sc, tmp_path):
+    from codegen.emit.build import build
+
+    need_tool()
+    cfg64 = dataclasses.replace(cfg, codegen=dataclasses.replace(cfg.codegen, numeric_type="float64"))
+    c_dir = tmp_path / "c64"
+    build(cfg64, c_dir, analyse=False)
+    twin64 = make_twin(cfg, "gain_scheduled", "float64")
+    binding = CBinding(build_module(c_dir, build_root=BUILD_ROOT), "clutch_gpc", "float64")
+    log = record_log(cfg, CLogStepper(binding), sc, codec_of(twin64))
+    assert log.u.dtype == np.float64
+    text = re.sub(r"-?0x[0-9a-f.]+p[+-]\d+", lambda m: f"{float.fromhex(m.group(0)):.17g}", log_csv_text(log))
+    path = tmp_path / "log64.csv"
+    path.write_text(text)
+    chk = check_log(cfg, path, c_dir, with_c=True, build_root=BUILD_ROOT)
+    assert chk.ok and chk.variant.numeric_type == "float64"
+    u = log.u.copy()
+    u[7] = np.nextafter(u[7], np.inf)
+    path.write_text(log_csv_text(dataclasses.replace(log, u=u)))
+    assert check_log(cfg, path, c_dir, build_root=BUILD_ROOT).twin.first == 7
+
+
+def test_a_log_that_starts_with_a_reset_starts_there(cfg, sc, twin, tmp_path):
+    resets = {0: (cfg.model.u0 + 0.5, cfg.model.y0 + 0.001)}
+    log = record_log(cfg, _c_stepper(GENERATED), sc, codec_of(twin), resets=resets)
+    assert log.reset[0] and _check(cfg, tmp_path, log, with_c=True).ok
+    unmarked = dataclasses.replace(log, reset=np.zeros(log.n, dtype=bool))
+    chk = _check(cfg, tmp_path, unmarked)
+    assert chk.twin.first == 0  # from init instead: differs at once
