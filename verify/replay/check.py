@@ -53,7 +53,7 @@ class TwinStepper:
         f32 = log.numeric_type == "float32"
         y, r = _values(log.y[start:stop], f32), _values(log.r[start:stop], f32)
         tau, new = log.tau[start:stop].tolist(), log.new[start:stop].tolist()
-        resets = {int(i) - start for i in np.flatnonzero(log.reset[start:stop]) + start}
+        resets = set(np.flatnonzero(log.reset[start:stop]).tolist())  # rows relative to start
         u0, y0 = log.u0, log.y0
         step = t.step
         us, sts = [], []
@@ -105,7 +105,7 @@ class CLogStepper:
         conv = np.int64 if self.fixed else np.float64
         y, r = log.y[start:stop].astype(conv).tolist(), log.r[start:stop].astype(conv).tolist()
         tau, new = log.tau[start:stop].tolist(), log.new[start:stop].tolist()
-        resets = {int(i) - start for i in np.flatnonzero(log.reset[start:stop]) + start}
+        resets = set(np.flatnonzero(log.reset[start:stop]).tolist())  # rows relative to start
         x, out, inst, step, reset = b.x, b.out, b.inst, b.step_fn, b.reset_fn
         us, sts = [], []
         ua, sa = us.append, sts.append
