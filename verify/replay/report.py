@@ -44,7 +44,7 @@ def _section(chk: LogCheck, rep: Replayed) -> list[str]:
         return [head, "", f"**Agree**: every one of the {n} rows' u and status equal bit for bit. {speed}", ""]
     d = rep.diagnosis
     lines = [head, "", f"**Differ**: {rep.n_diff} of {n} rows differ; the first is row {rep.first}. {speed}", "",
-             *_first_row_table(chk, rep), "", f"**Diagnosis: {d.kind}.** {d.text}.", ""]
+             *_first_row_table(chk, rep), "", f"**Diagnosis: {d.kind}.** {d.text[:1].upper()}{d.text[1:]}.", ""]
     return lines
 
 
@@ -80,7 +80,7 @@ def log_figure_png(chk: LogCheck) -> bytes:
     ax.step(rows, log.u[lo:hi].astype(np.float64), where="post", color="k", lw=1.4, label="log")
     ax.step(rows, rep.u[lo:hi].astype(np.float64), where="post", color="tab:red", lw=0.9, ls="--", label="twin")
     ax.axvline(i, color="0.6", lw=0.8)
-    ax.set_ylabel("u (counts)" if log.numeric_type == "fixed" else "u")
+    ax.set_ylabel("u [counts]" if log.numeric_type == "fixed" else "u [V]")
     ax.legend(loc="best")
     ax.set_title(f"first difference at row {i}" if rep.first is not None else "all rows agree")
     axd.step(rows, rep.diff[lo:hi].astype(int), where="post", color="tab:red", lw=1)
