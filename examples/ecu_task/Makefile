@@ -7,6 +7,8 @@
 #   make run             build and run the host demo
 #   make check           run the host demo with --trace and compare it with its Python twin
 #                        (twin.py) bit for bit: every tick's y, u, applied voltage, status and delay
+#   make log             run the host demo with --log $(BUILD)/ecu_log.csv and check the log with
+#                        codegen verify --log (the twin and the generated C, bit for bit)
 #   make GEN=dir         use the controller C generated into another folder
 #   make CAN=dir         use the CAN C generated into another folder (codegen can-c --out dir)
 # The strict flags are always applied; CFLAGS adds to them. -ffp-contract=off and no
@@ -33,7 +35,7 @@ M4F := $(BUILD)/ecu_task_m4f.elf
 ARM_CC ?= arm-none-eabi-gcc
 M4F_FLAGS := -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard --specs=nano.specs --specs=rdimon.specs -g
 
-.PHONY: all host m4f run check clean
+.PHONY: all host m4f run check log clean
 
 all: $(EXE) $(M4F)
 
@@ -60,6 +62,11 @@ run: $(EXE)
 
 check: $(EXE)
 	$(PYTHON) twin.py --exe $(abspath $(EXE))
+
+log: $(EXE)
+	$(abspath $(EXE)) --log $(abspath $(BUILD))/ecu_log.csv
+	cd ../.. && codegen verify --c-dir $(abspath $(GEN)) --log $(abspath $(BUILD))/ecu_log.csv \
+	    --out $(abspath $(BUILD))/log_check --log-c
 
 clean:
 	rm -rf $(BUILD)

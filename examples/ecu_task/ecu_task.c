@@ -15,6 +15,10 @@ void ecu_task_init(ecu_task_t *task)
     task->held_age = 0u;
     task->have_frame = false;
     task->now = 0u;
+    task->in.y = (clutch_gpc_real_t)0;
+    task->in.r = (clutch_gpc_real_t)0;
+    task->in.tau = 0u;
+    task->in.new_measurement = false;
     task->last.u = (clutch_gpc_real_t)0;
     task->last.delay = 0u;
     task->last.row = 0u;
@@ -47,7 +51,7 @@ static bool take_measurements(ecu_task_t *task, const ecu_can_frame_t *rx, size_
 void ecu_task_1ms(ecu_task_t *task, const ecu_can_frame_t *rx, size_t n_rx, clutch_gpc_real_t setpoint,
                   ecu_can_frame_t *tx)
 {
-    clutch_gpc_in_t in;
+    clutch_gpc_in_t *const in = &task->in;   /* kept in the task: the step's inputs are logged */
     struct dq250_can_clutch_valve_cmd_t cmd;
     int n;
 
@@ -55,12 +59,12 @@ void ecu_task_1ms(ecu_task_t *task, const ecu_can_frame_t *rx, size_t n_rx, clut
     if (task->held_age < UINT16_MAX) {
         task->held_age++;
     }
-    in.new_measurement = take_measurements(task, rx, n_rx);
-    in.y = task->held_y;
-    in.tau = task->held_age;
-    in.r = setpoint;
+    in->new_measurement = take_measurements(task, rx, n_rx);
+    in->y = task->held_y;
+    in->tau = task->held_age;
+    in->r = setpoint;
 
-    clutch_gpc_step(&task->gpc, &in, &task->last);
+    clutch_gpc_step(&task->gpc, in, &task->last);
 
     /* u is within [u_min, u_max], which the signal's range holds (codegen can-c checks it). */
     cmd.valve_voltage = dq250_can_clutch_valve_cmd_valve_voltage_encode((float)task->last.u);

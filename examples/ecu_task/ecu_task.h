@@ -28,6 +28,7 @@ typedef struct {
     uint16_t held_age;           /**< its age in samples (saturates at 65535): the controller's tau */
     bool have_frame;             /**< held_y is valid (a sensor frame arrived since init) */
     uint16_t now;                /**< this task's sample counter (mod 2^16), same clock as the sensor */
+    clutch_gpc_in_t in;          /**< inputs of the last step (for diagnostics and the log `codegen verify --log` checks) */
     clutch_gpc_out_t last;       /**< outputs of the last step (for diagnostics) */
 } ecu_task_t;
 

@@ -15,6 +15,11 @@
  *   T k <y bits> <u bits> <applied voltage bits> <status> <delay>
  * (y: the plant's double; u: the controller's real; applied: the float the valve driver decoded).
  *
+ * `ecu_task --log FILE` writes the controller's log, one row per tick, in the CSV format
+ * `codegen verify --log FILE` checks back to back against the design:
+ *   k,y,r,tau,new_measurement,u,status
+ * (the step's inputs task.in and outputs task.last; reals as C99 hex floats, %a, so exact).
+ *
  * Exit status 0 when the output settles at the final setpoint and the voltage stayed
  * within [0, 12] V, 1 otherwise.
  */
@@ -105,6 +110,14 @@ static void valve_receive(valve_t *v, uint32_t k, const slot_t *s)
     }
 }
 
+/* One log row; a real widened to double and printed with %a is exact. */
+static void log_row(FILE *log, uint32_t k, const ecu_task_t *task)
+{
+    (void)fprintf(log, "%lu,%a,%a,%u,%u,%a,%lu\n", (unsigned long)k, (double)task->in.y, (double)task->in.r,
+                  (unsigned)task->in.tau, task->in.new_measurement ? 1u : 0u, (double)task->last.u,
+                  (unsigned long)task->last.status);
+}
+
 static unsigned long long real_bits(clutch_gpc_real_t v)
 {
     unsigned char b[8] = { 0u };
@@ -140,10 +153,33 @@ int main(int argc, char **argv)
     double y1 = 0.0, y2 = 0.0, u1 = 0.0, u2 = 0.0;  /* plant history */
     uint32_t seed = 12345u;
     uint32_t k, n_sat = 0u, n_missing = 0u, n_clamped = 0u, n_nonfinite = 0u, n_sent = 0u, n_range = 0u;
-    const bool trace = (argc > 1) && (strcmp(argv[1], "--trace") == 0);
+    bool trace = false;
+    const char *log_path = NULL;
+    FILE *log = NULL;
+    int i;
     clutch_gpc_real_t r = (clutch_gpc_real_t)setpoints[0];
     double u_lo = 1e9, u_hi = -1e9;
     double y = 0.0;
+
+    for (i = 1; i < argc; ++i) {
+        if (strcmp(argv[i], "--trace") == 0) {
+            trace = true;
+        } else if ((strcmp(argv[i], "--log") == 0) && ((i + 1) < argc)) {
+            ++i;
+            log_path = argv[i];
+        } else {
+            (void)fprintf(stderr, "usage: %s [--trace] [--log FILE]\n", argv[0]);
+            return 2;
+        }
+    }
+    if (log_path != NULL) {
+        log = fopen(log_path, "w");
+        if (log == NULL) {
+            (void)fprintf(stderr, "%s: cannot write\n", log_path);
+            return 2;
+        }
+        (void)fputs("k,y,r,tau,new_measurement,u,status\n", log);
+    }
 
     ecu_task_init(&task);
     for (k = 0u; k < TICKS; ++k) {
@@ -180,12 +216,19 @@ int main(int argc, char **argv)
                    (int)(2u * sizeof(clutch_gpc_real_t)), real_bits(task.last.u), float_bits(valve.have ? valve.u : 0.0f),
                    (unsigned long)task.last.status, (unsigned long)task.last.delay);
         }
+        if (log != NULL) {
+            log_row(log, k, &task);
+        }
         u_lo = u < u_lo ? u : u_lo;
         u_hi = u > u_hi ? u : u_hi;
         n_sat += (task.last.status & CLUTCH_GPC_STATUS_SATURATED) != 0u;
         n_missing += (task.last.status & CLUTCH_GPC_STATUS_MEASUREMENT_MISSING) != 0u;
         n_clamped += (task.last.status & CLUTCH_GPC_STATUS_DELAY_CLAMPED) != 0u;
         n_nonfinite += (task.last.status & CLUTCH_GPC_STATUS_NONFINITE_INPUT) != 0u;
+    }
+    if ((log != NULL) && (fclose(log) != 0)) {
+        (void)fprintf(stderr, "%s: write failed\n", log_path);
+        return 2;
     }
     printf("ticks %u writes %u y %.6f r %.6f u %.4f u_range [%.4f, %.4f] delay %u\n", (unsigned)TICKS,
            (unsigned)n_sent, y, (double)r, u1, u_lo, u_hi, (unsigned)task.last.delay);
