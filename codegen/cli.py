@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import warnings
 from importlib.metadata import entry_points
@@ -89,6 +90,38 @@ def cmd_simulate(args) -> int:
     return EXIT_OK
 
 
+def _trim_arg(text: str | None) -> tuple[int, int | None] | None:
+    """``FIRST:LAST`` (LAST may be empty: to the end) as integers."""
+    if text is None:
+        return None
+    first, sep, last = text.partition(":")
+    try:
+        if not sep:
+            raise ValueError
+        return int(first or 0), (int(last) if last else None)
+    except ValueError:
+        raise CodegenError(f"--trim: must be FIRST:LAST sample indices, LAST may be empty (got {text!r})") from None
+
+
+def _fraction_arg(flag: str, value: float) -> float:
+    if not 0.0 < value < 1.0:
+        raise CodegenError(f"{flag}: must be in (0, 1) (got {value!r})")
+    return value
+
+
+def _pair_arg(flag: str, text: str | None) -> tuple[float, float] | None:
+    """``A,B`` as two finite floats."""
+    if text is None:
+        return None
+    try:
+        a, b = (float(x) for x in text.split(","))
+        if not (math.isfinite(a) and math.isfinite(b)):
+            raise ValueError
+    except ValueError:
+        raise CodegenError(f"{flag}: must be two finite numbers U0,Y0 (got {text!r})") from None
+    return a, b
+
+
 def cmd_identify(args) -> int:
     cfg = load(args)
     from codegen.base.files import write_text_atomic
@@ -127,8 +160,9 @@ def _identify_data(args, cfg, out: Path) -> int:
     opts = DataIdentOptions(
         data=tuple(str(p) for p in args.data),
         names=(args.t_channel or names.t, args.u_channel or names.u, args.y_channel or names.y),
-        split=names.split, op_window=args.op_window, detrend=args.detrend, search=not args.no_search,
-        orders=(ident.na, ident.nb, ident.nk))
+        split=names.split if args.split is None else _fraction_arg("--split", args.split), op_window=args.op_window, detrend=args.detrend,
+        search=not args.no_search, orders=(ident.na, ident.nb, ident.nk), trim=_trim_arg(args.trim),
+        operating_point=_pair_arg("--op", args.op))
     summary, warnings_ = run_identify_data(cfg, opts, out, args.report)
     for w in warnings_:
         warn(w)
@@ -419,6 +453,15 @@ def _add_design_commands(add) -> None:
     p.add_argument("--op-window", type=int, default=100, metavar="N",
                    help="with --data: the operating point is the mean of the first N samples of each file (default: 100)")
     p.add_argument("--detrend", action="store_true", help="with --data: remove a least-squares line from y")
+    p.add_argument("--trim", default=None, metavar="FIRST:LAST",
+                   help="with --data: keep samples FIRST..LAST-1 of each file (LAST empty: to the end), before "
+                        "anything else")
+    p.add_argument("--op", default=None, metavar="U0,Y0",
+                   help="with --data: the operating point (V, m) instead of the mean of the first --op-window "
+                        "samples (then no samples are set aside)")
+    p.add_argument("--split", type=float, default=None, metavar="F",
+                   help="with one --data file: the fraction used for estimation, the first part (default: "
+                        "identification.data.split, else 0.5)")
     p.add_argument("--no-search", action="store_true",
                    help="with --data: fit the orders of [identification] only (default: search na, nb 1..4, nk 1..3)")
     p.add_argument("--report", type=Path, default=Path("identify_report"), metavar="DIR",

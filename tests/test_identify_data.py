@@ -237,3 +237,49 @@ def test_detrend_removes_a_sensor_drift(cfg, noisy, tmp_path):
             for d in (False, True)]
     print(f"drifting recording: validation fit {fits[0]:.2f} % as is, {fits[1]:.2f} % detrended")
     assert fits[1] > fits[0] + 5.0
+
+
+def test_trim_keeps_a_fault_outside_the_kept_samples_out(cfg, config_file, noisy, tmp_path, capsys):
+    t, u, y = noisy
+    bad = y.copy()
+    bad[-50:-40] = np.nan  # a NaN run near the end of the recording
+    path = _csv(tmp_path / "tail.csv", t, u, bad)
+    assert "non-finite samples" in _fault(tmp_path, config_file, capsys, path)
+    keep = t.size - 100
+    code, out, report = _run(tmp_path, config_file, "--data", str(path), "--trim", f":{keep}")
+    assert code == 0, capsys.readouterr().err
+    trimmed = identify_from_recordings(DataIdentOptions(data=(str(path),), trim=(0, keep)), cfg.T)
+    plain = identify_from_recordings(DataIdentOptions(data=(str(_csv(tmp_path / "cut.csv", t[:keep], u[:keep],
+                                                                          y[:keep])),)), cfg.T)
+    assert trimmed.chosen.model == plain.chosen.model  # trimming is cutting the file, nothing more
+    assert f"samples 0 to {keep - 1} of each file kept" in (report / "identify_report.md").read_text()
+
+
+def test_a_given_operating_point_replaces_the_window(cfg, noisy, tmp_path):
+    t, u, y = noisy
+    path = str(_csv(tmp_path / "op.csv", t, u, y))
+    by_window = identify_from_recordings(DataIdentOptions(data=(path,)), cfg.T)
+    op = (by_window.estimation.u0, by_window.estimation.y0)
+    given = identify_from_recordings(DataIdentOptions(data=(path,), operating_point=op), cfg.T)
+    assert (given.estimation.u0, given.estimation.y0) == op
+    assert given.estimation.first == 0  # no samples set aside for the window
+    assert given.estimation.u.size == by_window.estimation.u.size + 100
+
+
+@pytest.mark.parametrize("args, message", [
+    (("--trim", "5"), "--trim: must be FIRST:LAST sample indices, LAST may be empty (got '5')"),
+    (("--trim", "x:10"), "--trim: must be FIRST:LAST sample indices, LAST may be empty (got 'x:10')"),
+    (("--op", "0.1"), "--op: must be two finite numbers U0,Y0 (got '0.1')"),
+    (("--op", "nan,0"), "--op: must be two finite numbers U0,Y0 (got 'nan,0')"),
+    (("--split", "1.5"), "--split: must be in (0, 1) (got 1.5)"),
+])
+def test_bad_preprocessing_options_are_one_line_errors(config_file, noisy, tmp_path, capsys, args, message):
+    path = _csv(tmp_path / "n.csv", *noisy)
+    assert _fault(tmp_path, config_file, capsys, path, *args) == message
+
+
+def test_a_trim_outside_the_recording_is_a_one_line_error(config_file, noisy, tmp_path, capsys):
+    t, u, y = noisy
+    path = _csv(tmp_path / "n.csv", t, u, y)
+    err = _fault(tmp_path, config_file, capsys, path, "--trim", f"10:{t.size + 1}")
+    assert err == f"{path}: --trim 10:{t.size + 1} is outside its {t.size} samples or empty"

@@ -21,7 +21,7 @@ from codegen.model.recording import Recording, RecordingError, check_recording, 
 
 __all__ = ["DataIdentOptions", "Segment", "Candidate", "ResidualTests", "DataIdentResult", "ORDER_GRID",
            "RESIDUAL_LAGS", "BAND_99", "samples_needed", "prepare_segments", "search_orders",
-           "residual_tests", "identify_from_recordings", "simulate_fast"]
+           "residual_tests", "identify_from_recordings", "simulate_fast", "trimmed"]
 
 ORDER_GRID = tuple((na, nb, nk) for na in range(1, 5) for nb in range(1, 5) for nk in range(1, 4))
 RESIDUAL_LAGS = 25
@@ -39,6 +39,10 @@ class DataIdentOptions:
     detrend: bool = False
     search: bool = True
     orders: tuple[int, int, int] = (2, 2, 1)
+    # Samples [first, last) of each file are kept (None: all); applied before anything else.
+    trim: tuple[int, int | None] | None = None
+    # A given (u0, y0) instead of the means of the first op_window samples (then none is set aside).
+    operating_point: tuple[float, float] | None = None
 
     @property
     def candidates(self) -> tuple[tuple[int, int, int], ...]:
@@ -178,7 +182,7 @@ def prepare_segments(recs: list[Recording], opts: DataIdentOptions) -> tuple[Seg
         When a segment has fewer samples than the largest candidate order needs.
     """
     need = max(max(samples_needed(o) for o in opts.candidates), RESIDUAL_LAGS + 2)
-    w = opts.op_window
+    w = 0 if opts.operating_point is not None else opts.op_window
     if len(recs) == 1:
         rec = recs[0]
         cut = int(round(opts.split * rec.samples))
@@ -189,7 +193,7 @@ def prepare_segments(recs: list[Recording], opts: DataIdentOptions) -> tuple[Seg
         if last - first < need:
             raise RecordingError(f"{rec.path}: {max(last - first, 0)} {what} samples after the {w}-sample "
                                  f"operating-point window; the orders need at least {need}")
-    ops = [_op(r, w) for r in recs]
+    ops = [opts.operating_point if opts.operating_point is not None else _op(r, w) for r in recs]
     past = max(max(o[0], o[2] + o[1] - 1) for o in opts.candidates)
     est = _segment(parts[0][0], parts[0][1], parts[0][2], ops[0], opts.detrend, past)
     val = _segment(parts[1][0], parts[1][1], parts[1][2], ops[-1], opts.detrend, past)
@@ -254,6 +258,22 @@ def _clip_warnings(recs: list[Recording], y_name: str) -> tuple[str, ...]:
     return tuple(out)
 
 
+def trimmed(rec: Recording, trim: tuple[int, int | None]) -> Recording:
+    """Samples [first, last) of ``rec`` (last None: to the end), checked against its length.
+
+    Raises
+    ------
+    RecordingError
+        When the range is empty or leaves the recording.
+    """
+    first, last = trim
+    end = rec.samples if last is None else last
+    if not 0 <= first < end <= rec.samples:
+        raise RecordingError(f"{rec.path}: --trim {first}:{'' if last is None else last} is outside its "
+                             f"{rec.samples} samples or empty")
+    return Recording(rec.path, rec.t[first:end], rec.u[first:end], rec.y[first:end])
+
+
 def identify_from_recordings(opts: DataIdentOptions, T: float) -> DataIdentResult:
     """Read and check the recordings, remove the operating point, search the orders, test the residuals.
 
@@ -265,6 +285,8 @@ def identify_from_recordings(opts: DataIdentOptions, T: float) -> DataIdentResul
     recs = []
     for path in opts.data:
         rec = read_recording(path, opts.names)
+        if opts.trim is not None:
+            rec = trimmed(rec, opts.trim)
         check_recording(rec, T, opts.names)
         recs.append(rec)
     est, val = prepare_segments(recs, opts)

@@ -45,9 +45,13 @@ def _data_lines(r: DataIdentResult, T: float) -> list[str]:
     return [
         f"- data: {', '.join(f'`{p}`' for p in o.data)} ({split}); channels t = `{o.names[0]}`, "
         f"u = `{o.names[1]}` (V), y = `{o.names[2]}` (m); sample time T = {T:g} s (not resampled)",
-        f"- operating point: the means of the first {o.op_window} samples of each file, subtracted "
-        f"(those samples are not fitted): u0 = {e.u0:.9g} V, y0 = {e.y0:.9g} m"
-        + ("" if len(o.data) == 1 else f"; validation file u0 = {v.u0:.9g} V, y0 = {v.y0:.9g} m"),
+        (f"- trimmed: samples {o.trim[0]} to {'the end' if o.trim[1] is None else o.trim[1] - 1} of each file kept"
+         if o.trim is not None else "- trimmed: no (every sample of each file)"),
+        (f"- operating point: given, u0 = {e.u0:.9g} V, y0 = {e.y0:.9g} m, subtracted (no samples set aside)"
+         if o.operating_point is not None else
+         f"- operating point: the means of the first {o.op_window} samples of each file, subtracted "
+         f"(those samples are not fitted): u0 = {e.u0:.9g} V, y0 = {e.y0:.9g} m"
+         + ("" if len(o.data) == 1 else f"; validation file u0 = {v.u0:.9g} V, y0 = {v.y0:.9g} m")),
         "- detrend: " + ("a least-squares line removed from y of each segment" if o.detrend else "none"),
         f"- estimation: {e.u.size} samples from index {e.first} of `{e.path}`; "
         f"validation: {v.u.size} samples from index {v.first} of `{v.path}`",
