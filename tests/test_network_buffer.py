@@ -8,8 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 from tools import have_tool, need_tool
 
 from codegen.emit.build import render_files
@@ -19,7 +17,7 @@ from codegen.base.config import load_config
 from codegen.law.gpc import STATUS_BUFFER_GAP, STATUS_MEASUREMENT_MISSING
 from codegen.design.methods import buffer_settings, design_method
 from codegen.law.gpc import gpc_controller
-from codegen.network.receiver import BatchMeasurementBuffer, MeasurementBuffer
+from codegen.network.receiver import MeasurementBuffer
 from codegen.base.netspec import NetworkSpec
 from codegen.network.links import realise
 from verify.binding.cbuild import build_module
@@ -95,27 +93,6 @@ def test_without_a_newer_sample_the_last_value_is_held_and_late_frames_are_dropp
     out, gaps = _deliver(MeasurementBuffer(d_b), frames, 10)
     assert out[3] == 2.5 and not gaps[3]
     assert out[4:] == [2.5] * 6 and all(gaps[4:])
-
-
-@settings(max_examples=40, deadline=None)
-@given(d_b=st.integers(0, 8), seed=st.integers(0, 2**31 - 1), p_new=st.floats(0.1, 1.0))
-def test_the_batch_buffer_equals_the_scalar_one_bit_for_bit(d_b, seed, p_new):
-    rng = np.random.default_rng(seed)
-    runs, n = 5, 60
-    y = rng.normal(size=(n, runs))
-    tau = rng.integers(0, d_b + 3, size=(n, runs))
-    new = rng.random((n, runs)) < p_new
-    batch = BatchMeasurementBuffer(d_b, runs)
-    scalars = [MeasurementBuffer(d_b) for _ in range(runs)]
-    prev = np.zeros(runs)
-    sprev = [0.0] * runs
-    for k in range(n):
-        out, gap = batch.read(y[k], tau[k], new[k], prev)
-        for i, b in enumerate(scalars):
-            v, g = b.read(float(y[k, i]), int(tau[k, i]), bool(new[k, i]), sprev[i])
-            assert np.float64(v).view(np.uint64) == out[i].view(np.uint64) and g == gap[i]
-            sprev[i] = v
-        prev = out
 
 
 # --- the method -------------------------------------------------------------------

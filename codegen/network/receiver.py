@@ -1,14 +1,12 @@
-"""The buffered receiver: measurements stored by sample index and read at a constant delay d_b (scalar and batched)."""
+"""The buffered receiver: measurements stored by sample index and read at a constant delay d_b (the scalar form; the array twin reads its own ring in the C's layout)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-_F64_MAX = float(np.finfo(np.float64).max)
 
 __all__ = [
     "MeasurementBuffer",
-    "BatchMeasurementBuffer",
 ]
 
 
@@ -82,46 +80,5 @@ class MeasurementBuffer:
         return v if -self._max <= v <= self._max else prev
 
 
-class BatchMeasurementBuffer:
-    """:class:`MeasurementBuffer` over arrays of runs: the same float64 operations per run.
-
-    Kept as a delay line (lists shifted by one each sample) rather than a
-    ring: only the values read are compared with the scalar form, not the
-    layout.
-    """
-
-    def __init__(self, delay: int, runs: int):
-        self.delay, self.runs = int(delay), int(runs)
-        self.reset()
-
-    def reset(self) -> None:
-        self.y = [np.zeros(self.runs)] * (self.delay + 1)
-        self.have = [np.zeros(self.runs, dtype=bool)] * (self.delay + 1)
-
-    def read(self, y: np.ndarray, tau: np.ndarray, store: np.ndarray,
-             prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        d = self.delay
-        self.y = [np.zeros(self.runs)] + self.y[:-1]
-        self.have = [np.zeros(self.runs, dtype=bool)] + self.have[:-1]
-        store = store & (tau <= d)
-        if store.any():
-            for a in np.unique(tau[store]).tolist():
-                m = store & (tau == a)
-                self.y[a] = np.where(m, y, self.y[a])
-                self.have[a] = self.have[a] | m
-        gap = ~self.have[d]
-        out = np.where(gap, prev, self.y[d])
-        pending = gap.copy()
-        for a in range(d - 1, -1, -1):
-            if not pending.any():
-                break
-            m = pending & self.have[a]
-            if m.any():
-                with np.errstate(over="ignore", invalid="ignore"):
-                    v = prev + (self.y[a] - prev) / float(d + 1 - a)
-                v = np.where(np.abs(v) <= _F64_MAX, v, prev)  # overflow: hold, as the scalar form
-                out = np.where(m, v, out)
-                pending &= ~m
-        return out, gap
 
 
