@@ -28,8 +28,8 @@ def _copy_packages(tmp_path: Path) -> Path:
     return tmp_path
 
 
-def test_the_contracts_hold_on_the_tree():
-    res = _lint(_copy_packages(Path(__import__("tempfile").mkdtemp())))
+def test_the_contracts_hold_on_the_tree(tmp_path):
+    res = _lint(_copy_packages(tmp_path))
     assert res.returncode == 0, res.stdout + res.stderr
     assert res.stdout.count("KEPT") == 4 and "BROKEN" not in res.stdout, res.stdout
 

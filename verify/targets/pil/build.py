@@ -38,7 +38,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from verify.targets.arm import find_tool as _find_tool
-from verify.targets.arm import (RUNNER_SOURCE, ToolNotFoundError, check_generated_c, header_is_buffered,
+from verify.targets.arm import (RUNNER_SOURCE, check_generated_c, header_is_buffered,
                                  header_value_size, tool_id)
 from verify.targets.cortex_m4 import CALLGRAPH_EDGE, STACK_USAGE_LINE, SectionSizes, StepFigures, parse_size_sections
 from verify.targets.runner_io import RunnerError
