@@ -187,7 +187,7 @@ def _gcc_tools(gcc: str) -> tuple[str, str, dict[str, str]]:
     gcov = gcov_for(gcc_path)
     if importlib.util.find_spec("gcovr") is None:
         raise ToolNotFoundError("gcovr is not installed; install it with `pip install gcovr` "
-                                "(part of the `test` extra)")
+                                "(a dependency of clutch-gpc-codegen)")
     tools = {"gcc": tool_version(gcc_path, gcc), "gcov": tool_version(gcov, "gcov")}
     gcovr_v = subprocess.run([sys.executable, "-m", "gcovr", "--version"], capture_output=True, text=True)
     tools["gcovr"] = (gcovr_v.stdout.strip().splitlines() or ["gcovr"])[0]
