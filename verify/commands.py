@@ -8,7 +8,7 @@ from pathlib import Path
 from codegen.base.errors import CodegenError
 from codegen.cli import EXIT_FAIL, EXIT_OK, load, warn
 
-__all__ = ["cmd_verify", "register"]
+__all__ = ["cmd_verify", "cmd_report", "register"]
 
 
 def cmd_verify(args) -> int:
@@ -48,6 +48,13 @@ def cmd_verify(args) -> int:
         rep.notes.append("static rules and proof not run (--static off)")
     sys.stdout.write(summary_table(rep))
     files = report_files(rep, args.out)
+    html = None
+    if args.html:
+        import json
+
+        from verify.html import html_report
+
+        html = html_report(cfg, args.c_dir, json.loads(files[Path(args.out) / "verify_report.json"]))
     if args.mdf:
         from verify.sil.traces import sil_traces
 
@@ -58,7 +65,27 @@ def cmd_verify(args) -> int:
         files[Path(args.out) / "traces.mf4"] = mdf_bytes(groups)
     write_files_atomic(files)
     print(f"wrote {', '.join(str(p) for p in files)}")
+    if html is not None:
+        from codegen.base.files import write_folder_atomic
+
+        write_folder_atomic(Path(args.out) / "html", html)
+        print(f"wrote {Path(args.out) / 'html' / 'index.html'} ({len(html)} files)")
     return EXIT_OK if rep.ok else EXIT_FAIL
+
+
+def cmd_report(args) -> int:
+    """`codegen report`: the HTML report of a build and its verify run (verify_report.json)."""
+    from codegen.base.files import check_output, write_folder_atomic
+    from verify.html import html_report, read_verify_json
+
+    cfg = load(args)
+    check_output(args.out, folder=True)
+    data = read_verify_json(Path(args.verify) / "verify_report.json")
+    files = html_report(cfg, args.c_dir, data, tuple(args.study))
+    write_folder_atomic(args.out, files)
+    print(f"wrote {Path(args.out) / 'index.html'} ({len(files)} files); verify verdict "
+          f"{'PASS' if data['ok'] else 'FAIL'}")
+    return EXIT_OK
 
 
 def _verify_image(args, cfg) -> int:
@@ -139,5 +166,17 @@ def register(add) -> None:
                         "(no SIL run)")
     p.add_argument("--log-map", default=None, metavar="NAME=COLUMN,...",
                    help="log mode: the log's column or channel name for a log name, e.g. y=sensor,u=cmd")
+    p.add_argument("--html", action="store_true",
+                   help="also write the HTML report of the build and this run into OUT/html (see codegen report)")
     p.add_argument("--log-c", action="store_true",
                    help="log mode: also replay the log through the generated C (cffi)")
+    p = add("report", cmd_report, "write the HTML report of a build and its verify run: summary, code interface, "
+                                  "traceability, verification, assurance, design")
+    p.add_argument("--c-dir", type=Path, default=Path("generated_c"), metavar="DIR",
+                   help="folder of the generated C that was verified (default: generated_c)")
+    p.add_argument("--verify", type=Path, default=Path("verify_report"), metavar="DIR",
+                   help="folder of the verify run's verify_report.json (default: verify_report)")
+    p.add_argument("--out", type=Path, default=Path("report_html"), metavar="DIR",
+                   help="report folder (default: report_html)")
+    p.add_argument("--study", type=Path, action="append", default=[], metavar="DIR",
+                   help="also include the figures and summaries of a codegen compare or campaign folder (repeatable)")
