@@ -389,6 +389,19 @@ def cmd_a2l(args) -> int:
     return EXIT_OK
 
 
+def cmd_fmu(args) -> int:
+    cfg = load(args)  # before the heavy imports: a bad config fails fast
+    from codegen.emit.fmu.build import build_fmu, default_out
+
+    res = build_fmu(cfg, args.out or default_out(cfg), fmi=args.fmi, numeric_type=args.numeric_type,
+                    binary=not args.no_binary)
+    md = res.interface
+    what = f"sources and {res.binary}" if res.binary else "sources only (no binary)"
+    print(f"wrote {res.path}: FMI {md.fmi}.0 co-simulation, {md.model_identifier} ({md.method}, {md.numeric_type}), "
+          f"T = {md.T!r} s, design sha256:{md.sha256[:12]}; {what}; {res.size:,} bytes")
+    return EXIT_OK
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with the tool's one-line error (no usage block), exit status 2."""
 
@@ -507,7 +520,7 @@ def _add_study_commands(add) -> None:
 
 
 def _add_code_commands(add) -> None:
-    """can-bound, can-c, build, a2l: the network analysis and the generated files."""
+    """can-bound, can-c, build, fmu, a2l: the network analysis and the generated files."""
     add("can-bound", cmd_can_bound, "print the CAN delay bounds (eq. 12 and RTA) and the d_M they imply")
 
     p = add("can-c", cmd_can_c, "generate the pack/unpack C of the loop's CAN frames from the DBC (cantools)")
@@ -527,6 +540,15 @@ def _add_code_commands(add) -> None:
                    help="override codegen.numeric_type (e.g. --numeric-type fixed --out generated_c/fixed)")
     p.add_argument("--check", action="store_true",
                    help="write nothing; exit 1 with a unified diff when the output folder differs")
+
+    p = add("fmu", cmd_fmu, "write the FMI co-simulation FMU of the controller: the generated C and its FMI glue as "
+                             "sources, a binary for this machine, one doStep per sample T")
+    p.add_argument("--out", type=Path, default=None, metavar="FILE.fmu", help="output file (default: <prefix>.fmu)")
+    p.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version: 2.0 (default) or 3.0")
+    p.add_argument("--numeric-type", choices=("float32", "float64", "fixed"), default=None,
+                   help="override codegen.numeric_type (fixed point keeps the FMU's interface in the config's units)")
+    p.add_argument("--no-binary", action="store_true",
+                   help="a source FMU only, without the binary for this machine (no compiler needed)")
 
     p = add("a2l", cmd_a2l, "write the ASAP2 (A2L) description of the controller for INCA/CANape: gain table, "
                              "instance state and outputs")
