@@ -21,6 +21,7 @@ nav:
   - Controller step, exactly: controller-step.md
   - Fixed point: fixed-point.md
   - Verification: verification.md
+  - HTML report: report.md
   - Campaigns: campaigns.md
   - Conventions and decisions: decisions.md
   - Results: results.md
