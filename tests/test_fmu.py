@@ -472,3 +472,15 @@ def test_the_command_prints_what_it_wrote_and_fails_in_one_line_writing_nothing(
     assert main(["fmu", "--config", str(PAPER), "--out", str(tmp_path / "s.fmu"), "--no-binary"]) == 0
     assert "sources only (no binary)" in capsys.readouterr().out
     assert not any(n.startswith("binaries/") for n in _entries(tmp_path / "s.fmu"))
+
+
+def test_the_docs_figure_is_made_through_fmpy_and_regenerates_byte_for_byte(tmp_path):
+    need_tool("cc")
+    need_fmpy()
+    out = tmp_path / "fig.png"
+    proc = subprocess.run([sys.executable, str(ROOT / "examples" / "fmu_closed_loop.py"), "--out", str(out)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert "FMU and SIL agree bit for bit over 2000 samples (u, status, row, y)" in proc.stdout
+    assert out.read_bytes() == (ROOT / "docs" / "img" / "fmu_closed_loop.png").read_bytes(), \
+        "rerun python examples/fmu_closed_loop.py"
