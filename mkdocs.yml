@@ -20,6 +20,7 @@ nav:
   - Configuration: configuration.md
   - Controller step, exactly: controller-step.md
   - Fixed point: fixed-point.md
+  - FMU for co-simulation: fmu.md
   - Verification: verification.md
   - HTML report: report.md
   - Campaigns: campaigns.md
