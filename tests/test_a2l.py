@@ -207,6 +207,15 @@ def _mismatches(parsed: dict, elf: Path, probe: dict) -> list[str]:
     bad = []
     for name, c in parsed["characteristics"].items():
         offset, size = probe["members"][c["symbol"]]
+        if c["type"] == "CURVE" and (c["symbol"].endswith("].r") or re.search(r"\.r\[\d+\]$", c["symbol"])):
+            # R of a row is split at its last nonzero R: the curve of the terms the step multiplies, then the
+            # read-only padding from the element after it; each lies within the array (and the test below
+            # checks that together they cover every byte of the table once).
+            head, _, _ = c["symbol"].rpartition(".r")
+            arr_offset, arr_size = probe["members"][head + ".r"]
+            size = c["axis_points"][0] * probe["real"]
+            if offset + size > arr_offset + arr_size:
+                bad.append(name)
         axis_ok = c["type"] != "CURVE" or c["axis_points"] == [size // probe["real"]]
         # pya2l's size: the record layout's values times the axis points
         if not (name == c["symbol"] and c["address"] == table_addr + offset and c["bytes"] == size and axis_ok):
@@ -236,7 +245,8 @@ def test_every_address_and_size_is_the_symbols_plus_its_offsetof_and_sizeof(firm
     ends = [table_addr] + [a + n for a, n in spans]
     assert [a for a, _ in spans] == ends[:-1] and ends[-1] == table_addr + table_size
     n_rows = sum(1 for n in chars if n.endswith(".t"))
-    assert len(chars) == 4 + 3 * n_rows
+    padded = [n for n in chars if re.search(r"\.r\[\d+\]$", n)]
+    assert len(chars) == 4 + 3 * n_rows + len(padded)
     # Each status word has one measurement per bit the header defines.
     bits = _status_macros(gen)
     for word in ("task.gpc.status", "task.last.status"):

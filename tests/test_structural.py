@@ -15,6 +15,7 @@ from codegen.emit.build import render_files
 from codegen.base.config import load_config
 from verify.targets.arm import ToolNotFoundError
 from verify.coverage.structural import from_sequence, structural_coverage
+from verify.coverage.tables import tau_pattern
 from verify.coverage.structural_report import NOT_EXERCISED
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -84,6 +85,11 @@ def _vector(name: str, seed: int, n: int = N, *, u0: float = 0.0, small: bool = 
     tau = rng.integers(0, 16, n)
     tau[rng.random(n) < 0.01] = 65535     # beyond the table: the clamp
     new = rng.random(n) < 0.7
+    # Every row of the table in turn (each has its own R terms): 20 frames whose window estimate is d.
+    for d in range(13):
+        k = 1 + 20 * d
+        tau[k:k + 20] = tau_pattern(d, 10) * 2
+        new[k:k + 20] = True
     new[0] = False                        # no frame yet: the empty window and `seen` false
     return (name, u0, 0.0, y, tau, new, r)
 

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 __all__ = [
     "RstTable",
+    "r_terms",
     "round_half_up_ratio",
 ]
 
@@ -13,6 +14,29 @@ __all__ = [
 def round_half_up_ratio(num: int, den: int) -> int:
     """floor(num/den + 1/2) for num >= 0, den > 0, in integers (halves round up)."""
     return (2 * num + den) // (2 * den)
+
+
+def r_terms(rows) -> tuple[int, ...]:
+    """Per row, how many of R[1], R[2], ... the step multiplies: up to the row's last nonzero one.
+
+    ``rows`` holds each row's R[1..n_du] (R[0] = 1 left out) as the C stores
+    them: rounded to its real type, or quantised to counts. The zeros after a
+    row's last nonzero coefficient (the padding of a short row, d + 1 nonzero
+    in row d) are not read by the step; the C and every twin stop there
+    (docs/controller-step.md).
+
+    Examples
+    --------
+    >>> r_terms([(0.5, 0.0, 0.0), (0.5, 0.0, 0.25), (0.0, 0.0, 0.0)])
+    (1, 3, 0)
+    """
+    out = []
+    for row in rows:
+        n = len(row)
+        while n and row[n - 1] == 0:
+            n -= 1
+        out.append(n)
+    return tuple(out)
 
 
 @dataclass(frozen=True)

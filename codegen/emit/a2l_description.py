@@ -63,11 +63,11 @@ class _Builder:
     groups: list = field(default_factory=list)
 
     def characteristic(self, path: str, address: int, kind: str, text: str, compu: str, limit: float,
-                       display: str, axis: dict | None = None) -> str:
+                       display: str, axis: dict | None = None, read_only: bool = False) -> str:
         self.characteristics.append({
             "name": path, "text": _text(text), "kind": kind, "address": _hex(0 if self.placeholder else address),
             "layout": self.layout, "compu": compu, "lower": number_text(-limit), "upper": number_text(limit), "axis": axis, "display": display,
-            "symbol": path,
+            "symbol": path, "read_only": read_only,
         })
         return path
 
@@ -105,6 +105,9 @@ class Description:
         sub = [b.group(f"{prefix}.limits", "voltage limits and operating point", characteristics=limits),
                *(b.group(f"{prefix}.{k}", f"{k} of every design row, in order of the delay d",
                          characteristics=per_family[k]) for k in ("T", "S", "R")),
+               *((b.group(f"{prefix}.R_padding", "the zero padding after each row's last nonzero R: not read by "
+                          "the step, read-only", characteristics=per_family["padding"]),)
+                 if per_family["padding"] else ()),
                b.group(f"{prefix}.rows", "one group per design row (delay d)", sub_groups=row_groups),
                b.group(f"{prefix}.instance", f"state of the controller instance {at.instance}",
                        measurements=inst_sc + inst_bits, sub_groups=inst_arr)]
@@ -135,9 +138,9 @@ class Description:
                              cm["y"], lim["y"], f"{prefix}.y0"),
         ]
         s_axis = {"compu": cm["samples"], "n": n_y, "lower": 0, "upper": n_y - 1, "offset": 0}
-        r_axis = {"compu": cm["samples"], "n": n_du, "lower": 1, "upper": n_du, "offset": 1}
-        per_family: dict[str, list[str]] = {"T": [], "S": [], "R": []}
+        per_family: dict[str, list[str]] = {"T": [], "S": [], "R": [], "padding": []}
         row_groups = []
+        r_terms = ctx["r_terms"]
         for i, row in enumerate(ctx["rows"]):
             d = row["d"]
             base = address + 4 * s + i * row_bytes
@@ -148,14 +151,31 @@ class Description:
             s_name = b.characteristic(f"{tp}.rows[{i}].s", base + s, "CURVE",
                                       f"S[0..{n_y - 1}] of the design for {where}: coefficients of y(k-j) over "
                                       f"the lag j", cm["gain"], lim["S"], f"{prefix}.S_d{d}", dict(s_axis))
-            r_name = b.characteristic(f"{tp}.rows[{i}].r", base + (1 + n_y) * s, "CURVE",
-                                      f"R[1..{n_du}] of the design for {where}: coefficients of du(k-j) over "
-                                      f"the lag j (R[0] = 1 is not stored)", cm["ratio"], lim["R"],
-                                      f"{prefix}.R_d{d}", dict(r_axis))
-            for family, n in (("T", t_name), ("S", s_name), ("R", r_name)):
-                per_family[family].append(n)
+            # The step multiplies R[1..n] only (its last nonzero R); the padding after it is a read-only
+            # curve of its own: a calibration there would have no effect (docs/verification.md#a2l).
+            n = r_terms[i]
+            r_base = base + (1 + n_y) * s
+            names = [t_name, s_name]
+            if n > 0:
+                pad_note = f"; R[{n + 1}..{n_du}] are padding the step does not read" if n < n_du else ""
+                names.append(b.characteristic(
+                    f"{tp}.rows[{i}].r", r_base, "CURVE",
+                    f"R[1..{n}] of the design for {where}: coefficients of du(k-j) over the lag j (R[0] = 1 is "
+                    f"not stored{pad_note})", cm["ratio"], lim["R"], f"{prefix}.R_d{d}",
+                    {"compu": cm["samples"], "n": n, "lower": 1, "upper": n, "offset": 1}))
+                per_family["R"].append(names[-1])
+            if n < n_du:
+                names.append(b.characteristic(
+                    f"{tp}.rows[{i}].r" + (f"[{n}]" if n else ""), r_base + n * s, "CURVE",
+                    f"R[{n + 1}..{n_du}] of the design for {where}: zero padding after the row's last nonzero R; "
+                    f"the step does not read it (read-only)", cm["ratio"], lim["R"], f"{prefix}.R_d{d}_padding",
+                    {"compu": cm["samples"], "n": n_du - n, "lower": n + 1, "upper": n_du, "offset": n + 1},
+                    read_only=True))
+                per_family["padding"].append(names[-1])
+            for family, name in (("T", t_name), ("S", s_name)):
+                per_family[family].append(name)
             row_groups.append(b.group(f"{prefix}.d{d}", f"the design for {where}: T, S, R",
-                                      characteristics=[t_name, s_name, r_name]))
+                                      characteristics=names))
         return limits, per_family, row_groups
 
     def _semantics(self, struct: str, f: CField) -> tuple[str, float, float]:

@@ -29,7 +29,7 @@ from codegen.base.cnames import GENERATED_FILES, RenderError, file_names, genera
 from codegen.law.gpc import (STATUS_BUFFER_GAP, STATUS_DELAY_CLAMPED, STATUS_MEASUREMENT_MISSING,
                              STATUS_NONFINITE_INPUT, STATUS_RESET_FALLBACK, STATUS_SATURATED, TAU_MAX, WINDOW_MAX)
 from codegen.law.gpc_fixed import STATUS_INPUT_RANGE
-from codegen.design.rst_table import RstTable
+from codegen.design.rst_table import RstTable, r_terms
 from codegen.emit.deviations import RULES, deviations
 
 __all__ = [
@@ -51,6 +51,8 @@ __all__ = [
     "render_context",
     "render_deviation_record",
     "render_variant",
+    "r_term_keys",
+    "delay_reciprocals",
 ]
 
 # The Jinja templates: package data (the top-level templates/ folder, installed as codegen.emit.templates).
@@ -287,6 +289,63 @@ def design_part(v: VariantDesign, numbers: dict) -> dict:
     return design
 
 
+def r_term_keys(d: Iterable[int], r_rows, scheduled: bool) -> dict:
+    """The context keys of the R terms: ``r_terms`` per row and the switch clauses ``r_cases`` of the unrolled step.
+
+    ``r_rows`` are the rows' R[1..] as the C stores them (rounded, or counts);
+    :func:`codegen.design.rst_table.r_terms` gives each row's count. Rows with
+    the same count share one clause (``rows``, ``n``, ``text``); the clause of
+    the last row comes last, as the switch's ``default`` (MISRA C:2012 16.4, 16.5:
+    the row is always a table row). An unscheduled step, or one whose rows all
+    have the same count, has one clause and no switch.
+    """
+    d = [int(x) for x in d]
+    counts = list(r_terms(r_rows))
+    if not scheduled:
+        counts = counts[:1]
+    groups: dict[int, list[int]] = {}
+    for row, n in enumerate(counts):
+        groups.setdefault(n, []).append(row)
+    last = counts[-1]
+    order = [n for n in groups if n != last] + [last]
+
+    def text(rows: list[int], n: int) -> str:
+        which = (f"row {rows[0]} (d = {d[rows[0]]})" if len(rows) == 1 else
+                 f"rows {', '.join(map(str, rows))} (d = {', '.join(str(d[r]) for r in rows)})")
+        return f"{which}: {'R[1..' + str(n) + ']' if n else 'no R term'}"
+
+    return {"r_terms": counts, "r_cases": [{"rows": groups[n], "n": n, "text": text(groups[n], n)} for n in order]}
+
+
+def delay_reciprocals(window: int, d_max: int) -> tuple[int, list[int]] | None:
+    """The delay estimate without a division: (K, M) with M[c - 1] = ceil(2^K / (2c)), or None.
+
+    The window's estimate is d̂ = floor(x / (2c)), x = 4·Σ + c, for the count
+    c = 1..N, clamped to d_max. The C computes min(x, top) · M[c - 1] >> K with
+    top = (d_max + 1)·2c instead: for 0 <= x <= top it is floor(x / (2c))
+    exactly (with e = M·2c − 2^K < 2c, x·e < 2^K when top·2c <= 2^K), and
+    x >= top gives d_max + 1, which the clamp takes to d_max as before. K is the
+    smallest with (d_max + 1)·(2N)² <= 2^K. The table is used only when every
+    product fits 32 bits for any count and any table entry together,
+    (d_max + 1)·2N·M[0] < 2^32, so that an interval analysis proves no wrap
+    (verify/static/proof.py); otherwise None: the C divides (long windows,
+    large delays). ``tests/test_delay_estimate.py`` checks the C exhaustively.
+
+    Examples
+    --------
+    >>> k, m = delay_reciprocals(10, 12)
+    >>> k, m[:3], all(((min(4 * s + c, 26 * c) * m[c - 1]) >> k) == min((4 * s + c) // (2 * c), 13)
+    ...               for c in range(1, 11) for s in range(0, 200))
+    (13, [4096, 2048, 1366], True)
+    """
+    n, top = int(window), int(d_max) + 1
+    k = max(1, (top * (2 * n) ** 2 - 1).bit_length())
+    m = [-(-(1 << k) // (2 * c)) for c in range(1, n + 1)]
+    if top * 2 * n * m[0] >= 1 << 32:
+        return None
+    return k, m
+
+
 def render_context(v: VariantDesign) -> dict:
     """Everything the templates see for a float variant, decided and rounded here.
 
@@ -330,6 +389,7 @@ def render_context(v: VariantDesign) -> dict:
         "real_max": float(np.finfo(np_type).max),
         "rows": rows,
         "table_bytes": size * (4 + len(table.d) * (1 + table.n_y + table.n_du)),
+        **r_term_keys(table.d, R, v.scheduled),
     })
     ctx["layout"] = header_layout(ctx)
     return ctx
@@ -361,16 +421,24 @@ def _shape_context(v: VariantDesign) -> dict:
         "d_min": int(v.d_min),
         "d_max": int(v.d_max),
         "clamp_low": v.d_min > 0,
+        "recip": _recip_keys(v) if v.scheduled else None,
         "d_row0": int(table.d[0]),
         "unroll": unroll,
         "y_shift": [(i, i - 1) for i in range(n_y - 1, 0, -1)] if unroll else [],
         "du_shift": [(i, i - 1) for i in range(n_du - 1, 0, -1)] if unroll else [],
         "y_index": list(range(n_y)) if unroll else [],
-        "du_index": list(range(n_du)) if unroll else [],
         "buffered": v.buffer_delay is not None,
         "buffer_delay": -1 if v.buffer_delay is None else int(v.buffer_delay),
         "fixed": False,
     }
+
+
+def _recip_keys(v: VariantDesign) -> dict | None:
+    found = delay_reciprocals(v.window, v.d_max)
+    if found is None:
+        return None
+    k, m = found
+    return {"shift": k, "lines": [", ".join(f"{x}u" for x in m[i:i + 8]) for i in range(0, len(m), 8)]}
 
 
 def header_layout(ctx: dict) -> HeaderLayout:

@@ -13,7 +13,7 @@ import math
 
 from codegen.design.fixed_formats import FixedDesign
 from codegen.emit.context import (VariantDesign, coefficient_lines, design_digest, design_part, header_layout,
-                                  render_context)
+                                  r_term_keys, render_context)
 
 __all__ = ["fixed_render_context", "C_TYPES"]
 
@@ -71,6 +71,7 @@ def fixed_render_context(v: VariantDesign, fixed: FixedDesign, *, y_unit: str, u
         "real_bytes": word_bytes,
         "rows": rows,
         "table_bytes": word_bytes * (4 + len(qt.d) * (1 + table.n_y + table.n_du)),
+        **r_term_keys(qt.d, qt.R, v.scheduled),  # the counts' last nonzero R, not the float table's
         **_format_keys(fixed, y_unit, u_unit),
     })
     ctx["layout"] = header_layout(ctx)

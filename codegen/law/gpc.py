@@ -16,7 +16,7 @@ import numpy as np
 
 from codegen.base.config import Config
 from codegen.design.methods import MethodDesign
-from codegen.design.rst_table import RstTable, round_half_up_ratio
+from codegen.design.rst_table import RstTable, r_terms, round_half_up_ratio
 __all__ = [
     "gpc_controller",
     "STATUS_SATURATED",
@@ -218,7 +218,9 @@ class GpcController(RstLawState):
     3. Row: d̂ from the window, clamped to the table (CLAMPED), if scheduled.
     4. Shift y into the output history: yh[0] = y.
     5. acc = T·r; acc -= S[i]·yh[i] for i = 0…n_y-1; acc -= R[i]·Δuh[i-1]
-       for i = 1…n_du (Δuh[0] = Δu(k-1)).
+       for i = 1…n_r[row] (Δuh[0] = Δu(k-1)): up to the row's last nonzero
+       R (:func:`codegen.design.rst_table.r_terms` of the rounded table); the
+       zero padding after it is not read.
     6. u = u_prev + acc; clamp to [u_min, u_max] (SATURATED); a NaN u
        becomes u_min (``not u >= u_min``), so u and the state stay finite.
     7. Δu applied = u − u_prev is shifted into Δuh (anti-windup: the
@@ -255,6 +257,7 @@ class GpcController(RstLawState):
         self.T = [cast(v) for v in table.T]
         self.d = table.d
         self.n_du, self.n_y = table.n_du, table.n_y
+        self.n_r = r_terms([row[1:] for row in self.R])  # R terms per row, of the rounded values
         self.u_min, self.u_max = cast(u_min), cast(u_max)
         self.limit = cast(_FLOAT_MAX[self.dtype])
         self.set_operating_point(u0, y0)
@@ -299,7 +302,7 @@ class GpcController(RstLawState):
         acc = self.T[row] * r
         for i in range(self.n_y):
             acc = acc - S[i] * self.yh[i]
-        for i in range(1, self.n_du + 1):
+        for i in range(1, self.n_r[row] + 1):
             acc = acc - R[i] * self.duh[i - 1]
         u = self.u_prev + acc
         if u > self.u_max:

@@ -224,6 +224,8 @@ class BatchGpcController:
         # Coefficients as a table (1 + n_y + n_du, rows): T, S[0..n_y-1], R[1..n_du].
         rows = [[c.T[j], *c.S[j], *c.R[j][1:]] for j in range(len(c.d))]
         self.coef = np.ascontiguousarray(np.array(rows, dtype=real).T)
+        # R terms per row (the scalar law's n_r): instance i subtracts R[j] du only for j <= n_r[row_i].
+        self._n_r = np.array(c.n_r, dtype=np.int32)
         self.N = c.window.n
         self.buffer_delay = None if c.buffer is None else int(c.buffer.delay)
         self._tmp_y = np.empty((self.n_y, self.m), dtype=real)
@@ -254,6 +256,7 @@ class BatchGpcController:
         self.row = np.full(m, len(self.c.d) - 1 if self.scheduled else 0, dtype=np.int32)
         if self.scheduled:  # (1 + n_y + n_du, m): each instance's active row of coefficients
             self._k = np.take(self.coef, self.row, axis=1)
+            self._nr = self._n_r[self.row]
         self.out_status = np.zeros(m, dtype=np.uint8)
         # The reset's fallback bit, reported once by the first step (per instance).
         fallback = status & np.uint8(STATUS_RESET_FALLBACK)
@@ -389,10 +392,13 @@ class BatchGpcController:
                 changed = np.flatnonzero(row != self.row)
                 if changed.size:
                     self._k[:, changed] = np.take(self.coef, row[changed], axis=1)
+                    self._nr = self._n_r[row]
                 self.row = row
                 k = self._k
+                n_r = self._nr
             else:
                 k = self.coef[:, :1]
+                n_r = self._n_r[:1]
             ny = self.n_y
             acc = k[0] * r
             # 4. Shift y into the history; 5. acc -= S[i] yh[i], then acc -= R[i] du(k-i), in this order.
@@ -400,9 +406,16 @@ class BatchGpcController:
             prod = np.multiply(k[1:1 + ny], self._yh.view, out=self._tmp_y)
             for i in range(ny):
                 np.subtract(acc, prod[i], out=acc)
-            prod = np.multiply(k[1 + ny:], self._duh.view, out=self._tmp_du)
-            for i in range(self.n_du):
-                np.subtract(acc, prod[i], out=acc)
+            # The R terms up to each instance's count: a skipped term is not subtracted at all (acc - 0·du
+            # could turn -0 into +0), exactly as the scalar loop stops.
+            top = int(n_r.max())
+            low = int(n_r.min())
+            prod = np.multiply(k[1 + ny:1 + ny + top], self._duh.view[:top], out=self._tmp_du[:top])
+            for i in range(top):
+                if i < low:
+                    np.subtract(acc, prod[i], out=acc)
+                else:
+                    np.subtract(acc, prod[i], out=acc, where=n_r > i)
             u = self.u_prev + acc
             hi = u > self.u_max
             ge = u >= self.u_min

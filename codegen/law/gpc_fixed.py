@@ -10,7 +10,8 @@ on counts (:mod:`codegen.design.fixed_formats`):
    law (integers already); the receiver's interpolation is
    prev + div_round(y_a − prev, span).
 4.–5. acc = T_q r − Σ S_q[i] yh[i] − Σ R_q[i] Δuh[i−1]: exact (the formats
-   keep every partial sum below 2^(A−1); checked here on every step).
+   keep every partial sum below 2^(A−1); checked here on every step); the
+   R terms stop at the row's last nonzero count, as in the C.
 6. u = u_prev + rescale(acc), clamped to [u_min, u_max] (SATURATED).
 7. Δu applied = u − u_prev shifted into Δuh; u_prev = u.
 
@@ -22,6 +23,7 @@ from __future__ import annotations
 
 from codegen.law.gpc import STATUS_RESET_FALLBACK, STATUS_SATURATED, DelayWindow, RstLawState, delay_input
 from codegen.design.fixed_formats import FixedFormats, FixedTable, div_round, rescale
+from codegen.design.rst_table import r_terms
 from codegen.network.receiver import MeasurementBuffer
 
 __all__ = ["STATUS_INPUT_RANGE", "FixedBuffer", "FixedGpcController"]
@@ -57,6 +59,7 @@ class FixedGpcController(RstLawState):
         self.d = table.d
         self.S, self.T, self.R = [list(r) for r in table.S], list(table.T), [list(r) for r in table.R]
         self.n_y, self.n_du = len(table.S[0]), len(table.R[0])
+        self.n_r = r_terms(self.R)  # R terms per row (the quantised table's R[1..])
         self.u_min, self.u_max = table.u_min, table.u_max
         self.u0, self.y0 = table.u0, table.y0
         self.scheduled = scheduled
@@ -99,7 +102,7 @@ class FixedGpcController(RstLawState):
         acc = self.T[row] * r
         for i in range(self.n_y):
             acc -= S[i] * self.yh[i]
-        for i in range(self.n_du):
+        for i in range(self.n_r[row]):
             acc -= R[i] * self.duh[i]
         wide = self.u_prev + rescale(acc, self.fmt.shift, self.fmt.rounding)
         if not -self._acc_limit <= acc < self._acc_limit or not -self._acc_limit <= wide < self._acc_limit:

@@ -11,7 +11,8 @@ target's flags, ``-fstack-usage``) and read back with the target's binutils:
   ``memcpy``, which a compiler may emit for struct copies) and the ARM EABI
   run-time helpers ``__aeabi_*`` of the compiler's own library (libgcc: the
   soft-float double arithmetic of a float64 build on a single-precision
-  FPU): no libm, no stdio, no heap;
+  FPU) and its ``__gnu_thumb1_case_*`` (the table jump of a ``switch`` on
+  Thumb-1 cores, which have no ``tbb``): no libm, no stdio, no heap;
 - **the step's stack** (``-fstack-usage`` of ``<prefix>_step``, static) is
   at most :data:`STEP_STACK_LIMIT` bytes;
 - **fixed point is integer code** (a variant whose ``<prefix>_real_t`` is an
@@ -53,7 +54,7 @@ __all__ = ["ALLOWED_UNDEFINED", "FLOAT_HELPER", "FPU_INSTRUCTION", "STEP_STACK_L
 
 ALLOWED_UNDEFINED = frozenset({"memset", "memcpy"})
 STEP_STACK_LIMIT = 256  # bytes; the shipped variants use 0-64 (README)
-_RUNTIME_HELPER = re.compile(r"__aeabi_[a-z0-9]+\Z")
+_RUNTIME_HELPER = re.compile(r"(__aeabi_[a-z0-9]+|__gnu_thumb1_case_[a-z0-9]+)\Z")
 _WRITABLE = re.compile(r"^\.(s?data|s?bss|tbss|tdata)(\..*)?$")
 
 # A floating-point run-time helper (matched against the whole symbol name).
@@ -243,7 +244,8 @@ def check_objects(c_dir: Path | str, prefix: str, target: str = "host", numeric_
     extra = sorted(n for n in undefined - ALLOWED_UNDEFINED if not _RUNTIME_HELPER.match(n))
     if extra:
         violations.append(f"{target}: undefined symbols {', '.join(extra)} (allowed: "
-                          f"{', '.join(sorted(ALLOWED_UNDEFINED))} and the __aeabi_* run-time helpers)")
+                          f"{', '.join(sorted(ALLOWED_UNDEFINED))}, the __aeabi_* run-time helpers and "
+                          f"__gnu_thumb1_case_*)")
     if stack is None:
         violations.append(f"{target}: no stack usage reported for {prefix}_step")
     elif stack > STEP_STACK_LIMIT:

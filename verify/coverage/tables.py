@@ -2,6 +2,10 @@
 
 *Observable*: a one-ulp change of the coefficient (in the C's real type, away
 from zero) changes at least one compared bit somewhere in the vectors run.
+The coefficients counted are those the step multiplies and that are nonzero;
+the zero padding after a row's last nonzero R is not read by the step at all
+(:func:`codegen.design.rst_table.r_terms`), so no vector can observe it: it
+is counted apart (``TableCoverage.not_read``), and the A2L marks it read-only.
 Until the first sample where the changed C's voltage differs, its whole state
 equals the unchanged one bit for bit (the coefficients act only through u,
 and y, r, τ and the row do not depend on them). So a coefficient of row ρ is
@@ -27,9 +31,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from codegen.law.gpc import GpcController
-from codegen.design.rst_table import RstTable, round_half_up_ratio
+from codegen.design.rst_table import RstTable, r_terms, round_half_up_ratio
 
-__all__ = ["Recorded", "TableCoverage", "record_open_loop", "table_coverage", "directed_vectors",
+__all__ = ["Recorded", "TableCoverage", "record_open_loop", "table_coverage", "directed_vectors", "tau_pattern",
            "search_vectors", "status_coverage"]
 
 
@@ -52,6 +56,7 @@ class TableCoverage:
     coefficients_total: int
     unobserved: tuple[str, ...]   # "row 3 (d = 3) S[1]" ...
     unselected: tuple[str, ...]   # "row 11 (d = 11)" ...
+    not_read: int = 0             # padding slots after each row's last nonzero R: the step never reads them
 
     @property
     def rows_pct(self) -> float:
@@ -123,7 +128,9 @@ def _coefficients(table: RstTable, real) -> list[tuple[int, str, int, np.ndarray
 
 def _u_of(coef: np.ndarray, r: np.ndarray, yh: np.ndarray, duh: np.ndarray, u_prev: np.ndarray,
           u_min, u_max, n_y: int, n_du: int) -> np.ndarray:
-    """The step's u for arrays of samples, the C's operation order (acc = T r − Σ S y − Σ R Δu, clamp)."""
+    """The step's u for arrays of samples, the C's operation order (acc = T r − Σ S y − Σ R Δu, clamp).
+
+    ``n_du`` is the row's R terms (the C stops at its last nonzero R)."""
     acc = coef[0] * r
     for i in range(n_y):
         acc = acc - coef[1 + i] * yh[:, i]
@@ -193,6 +200,11 @@ def table_coverage(table: RstTable, numeric_type: str, u_min: float, u_max: floa
                 run.outputs["u"][m].astype(real)))
     merged = {r: tuple(np.concatenate(parts) for parts in zip(*chunks)) for r, chunks in per_row.items()}
     coeffs = _coefficients(table, real) if fixed is None else _fixed_coefficients(fixed.table)
+    # The R terms of each row as the C multiplies them: up to the last nonzero R of its stored values.
+    if fixed is None:
+        n_r = r_terms([np.array(row[1:], dtype=np.float64).astype(real) for row in table.R])
+    else:
+        n_r = r_terms(fixed.table.R)
     unobserved = []
     with np.errstate(over="ignore", invalid="ignore"):
         for r, fam, idx, nudged in coeffs:
@@ -201,22 +213,23 @@ def table_coverage(table: RstTable, numeric_type: str, u_min: float, u_max: floa
             if data is not None:
                 rr, yh, duh, up, u = data
                 if fixed is not None:
-                    got = _u_of_fixed(nudged, rr, yh, duh, up, lo, hi, n_y, n_du, fixed.formats)
+                    got = _u_of_fixed(nudged, rr, yh, duh, up, lo, hi, n_y, n_r[r], fixed.formats)
                     seen = bool(np.any(got != u))
                 else:
-                    got = _u_of(nudged, rr, yh, duh, up, lo, hi, n_y, n_du)
+                    got = _u_of(nudged, rr, yh, duh, up, lo, hi, n_y, n_r[r])
                     seen = bool(np.any(got.view(bits) != u.view(bits)))
             if not seen:
                 unobserved.append(f"row {r} (d = {table.d[r]}) {fam}" + (f"[{idx}]" if fam != "T" else ""))
     selected = tuple(sorted(merged))
     unselected = tuple(f"row {r} (d = {table.d[r]})" for r in range(len(table.d)) if r not in merged)
     return TableCoverage(rows_total=len(table.d), rows_selected=selected, coefficients_total=len(coeffs),
-                         unobserved=tuple(unobserved), unselected=unselected)
+                         unobserved=tuple(unobserved), unselected=unselected,
+                         not_read=sum(n_du - n for n in n_r))
 
 
 # --- directed vectors --------------------------------------------------------------------
 
-def _tau_pattern(d: int, n: int) -> list[int]:
+def tau_pattern(d: int, n: int) -> list[int]:
     """N values of τ whose window estimate round_half_up(2·Σ/N) is d (exact; checked)."""
     total = (n * d) // 2
     base, extra = divmod(total, n)
@@ -229,7 +242,7 @@ def _tau_pattern(d: int, n: int) -> list[int]:
 def _row_prefix(twin: GpcController, r: int) -> list[int]:
     """The τ of N frames that put the window estimate on row r (all zeros when not scheduled)."""
     n = twin.window.n
-    return _tau_pattern(twin.d[r], n) if twin.scheduled else [0] * n
+    return tau_pattern(twin.d[r], n) if twin.scheduled else [0] * n
 
 
 def directed_vectors(twin: GpcController, u0: float, y0: float, y_scale: float, seed: int = 12345,

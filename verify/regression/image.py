@@ -41,6 +41,7 @@ class CoefficientDiff:
     design: float
     image: float
     ulps: int | None     # None when either is NaN
+    read: bool = True    # False: padding after the row's last nonzero R, which the step does not read
 
 
 @dataclass(frozen=True)
@@ -82,6 +83,10 @@ class ImageReport:
         unstable = [s for s in self.stability if not s.stable]
         verdict = (f"closed loop UNSTABLE for row(s) {', '.join(str(s.row) for s in unstable)}" if unstable
                    else f"the {len(self.stability)} changed row(s) stay stable")
+        unread = sum(1 for d in self.diffs if not d.read)
+        if unread:
+            verdict += (f"; {unread} of them in the padding after a row's last nonzero R, which the step does not "
+                        "read (no effect: regenerate the C from a design that has those terms)")
         return f"{head}: {len(self.diffs)} of {self.values} values differ; {verdict}"
 
 
@@ -149,17 +154,33 @@ def check_image(cfg: Config, image: str | Path, *, table_address: int | None = N
     rep = ImageReport(source=str(path), symbol=symbol, address=address, size=n_bytes,
                       byte_order="little" if little else "big", numeric_type=ctx["numeric_type"],
                       values=len(design_values))
+    unread = _padding(ctx)
     for i in np.flatnonzero(got_bits != want_bits):
         if ctx["fixed"]:  # physical values; the distance in counts (one count is one lsb)
             rep.diffs.append(CoefficientDiff(_named(names[i], ctx), float(want[i]) * scale[i],
-                                             float(got[i]) * scale[i], abs(int(got[i]) - int(want[i]))))
+                                             float(got[i]) * scale[i], abs(int(got[i]) - int(want[i])),
+                                             read=int(i) not in unread))
         else:
             rep.diffs.append(CoefficientDiff(_named(names[i], ctx), float(want[i]), float(got[i]),
-                                             _ulps(int(want_bits[i]), int(got_bits[i]), size, want[i], got[i])))
+                                             _ulps(int(want_bits[i]), int(got_bits[i]), size, want[i], got[i]),
+                                             read=int(i) not in unread))
     if rep.diffs:
-        rep.stability = _changed_rows(cfg, ctx, got.astype(np.float64) * scale,
-                                      {int(i) for i in np.flatnonzero(got_bits != want_bits)})
+        # The loop the image runs: the C multiplies a row's R only up to the design's last nonzero one.
+        effective = got.astype(np.float64) * scale
+        effective[sorted(unread)] = 0.0
+        rep.stability = _changed_rows(cfg, ctx, effective, {int(i) for i in np.flatnonzero(got_bits != want_bits)})
     return rep
+
+
+def _padding(ctx: dict) -> set[int]:
+    """Indices (in :func:`table_layout` order) of the R slots after each row's last nonzero R: not read by the step."""
+    n_y, n_du = ctx["n_y"], ctx["n_du"]
+    per_row = 1 + n_y + n_du
+    out = set()
+    for i, n in enumerate(ctx["r_terms"]):
+        start = 4 + i * per_row + 1 + n_y
+        out.update(range(start + n, start + n_du))
+    return out
 
 
 def _physical_scale(ctx: dict, names: list[str]) -> np.ndarray:
@@ -276,7 +297,8 @@ def image_markdown(rep: ImageReport) -> str:
         unit = "counts" if rep.numeric_type == "fixed" else "ulps"
         lines += [f"| value | design | image | {unit} |", "| --- | --- | --- | --- |"]
         for d in rep.diffs:
-            lines.append(f"| {d.name} | {d.design!r} ({float(d.design).hex()}) | {d.image!r} "
+            name = d.name if d.read else f"{d.name}, padding: not read by the step"
+            lines.append(f"| {name} | {d.design!r} ({float(d.design).hex()}) | {d.image!r} "
                          f"({float(d.image).hex()}) | {d.ulps if d.ulps is not None else 'NaN'} |")
         lines += ["", "| row | d | spectral radius | stable |", "| --- | --- | --- | --- |"]
         for s in rep.stability:
