@@ -401,8 +401,7 @@ def test_the_binary_loads_from_an_empty_folder_and_needs_only_libc(built, tmp_pa
 
 
 def test_the_source_fmu_builds_with_fmpys_cmake_project_to_the_same_bits(built, scenarios, tmp_path):
-    if not have_tool("cmake"):
-        pytest.skip("cmake is not installed")
+    need_tool("cmake")  # FMPy's build runs CMake (the cmake wheel comes with fmpy)
     from fmpy import extract
 
     src = build_fmu(built.cfg, tmp_path / "src.fmu", fmi=built.fmi, binary=False)
