@@ -483,3 +483,24 @@ def test_the_docs_figure_is_made_through_fmpy_and_regenerates_byte_for_byte(tmp_
     assert "FMU and SIL agree bit for bit over 2000 samples (u, status, row, y)" in proc.stdout
     assert out.read_bytes() == (ROOT / "docs" / "img" / "fmu_closed_loop.png").read_bytes(), \
         "rerun python examples/fmu_closed_loop.py"
+
+
+def test_the_identified_buffered_design_on_the_physical_plant_is_bit_for_bit_the_sil(tmp_path):
+    """Another method (the buffered receiver), an operating point off zero (start values rounded to
+    float32 once) and the physical simulator as the plant."""
+    need_tool("cc")
+    need_fmpy()
+    cfg = load_config(ROOT / "configs" / "dq250_identified.toml")
+    assert cfg.codegen.method == "buffered" and cfg.model.source == "identified" and cfg.model.y0 != 0.0
+    fmu = build_fmu(cfg, tmp_path / "ident.fmu", fmi=2).path
+    c_dir = tmp_path / "c"
+    c_dir.mkdir()
+    for name, blob in _entries(fmu).items():
+        if re.fullmatch(r"sources/clutch_gpc(_tables)?\.[ch]", name):
+            (c_dir / name.removeprefix("sources/")).write_bytes(blob)
+    v = detect_variants(c_dir, cfg)[0]
+    b = CBinding(build_module(c_dir, build_root=tmp_path / "cffi"), v.prefix, v.numeric_type)
+    sc = default_scenarios(cfg, only=("step_up",))[0]
+    sil = run_sil(b, make_twin(cfg, v.method, v.numeric_type), make_plant(cfg), sc, u0=cfg.model.u0, y0=cfg.model.y0)
+    cmp = compare_fmu_sil(run_fmu_loop(fmu, tmp_path / "unzipped", cfg, sc, real=np.float32), sil)
+    assert sil.bit_exact and cmp.bit_exact, cmp.text()
