@@ -159,7 +159,9 @@ def test_the_fmu_carries_the_c_of_codegen_build_unchanged(built):
     assert sorted(built.files) == sorted([
         "modelDescription.xml", *(f"sources/{n}" for n in rendered), glue,
         *(["sources/buildDescription.xml"] if built.fmi == 3 else []),
-        f"binaries/{'linux64' if built.fmi == 2 else 'x86_64-linux'}/clutch_gpc.so"])
+        f"binaries/{'linux64' if built.fmi == 2 else 'x86_64-linux'}/clutch_gpc.so",
+        "documentation/licenses/fmi-headers-LICENSE.txt"])
+    assert b"2-Clause BSD License" in built.files["documentation/licenses/fmi-headers-LICENSE.txt"]
 
 
 def test_the_committed_build_is_what_the_fmu_holds():

@@ -12,11 +12,13 @@ from codegen.emit.build import variant_context
 from codegen.emit.context import render_variant
 from codegen.emit.fmu.description import build_description, model_description
 from codegen.emit.fmu.glue import glue_name, render_glue
-from codegen.emit.fmu.host import compile_binary
+from codegen.emit.fmu.host import HEADER_DIR, compile_binary
 from codegen.emit.fmu.interface import FmuError, FmuInterface, fmu_interface
 from codegen.emit.fmu.package import fmu_archive
 
-__all__ = ["FmuResult", "default_out", "fmu_sources", "fmu_files", "build_fmu"]
+__all__ = ["FmuResult", "LICENSE_ENTRY", "default_out", "fmu_sources", "fmu_files", "build_fmu"]
+
+LICENSE_ENTRY = "documentation/licenses/fmi-headers-LICENSE.txt"
 
 
 @dataclass(frozen=True)
@@ -95,6 +97,8 @@ def fmu_files(cfg: Config, *, fmi: int = 2, numeric_type: str | None = None, bin
               cc: str | None = None, extra_flags: tuple[str, ...] = ()) -> tuple[FmuInterface, dict[str, bytes | str]]:
     """Every file of the FMU, ``{archive path: content}``: modelDescription.xml, sources/, the host binary.
 
+    With the binary comes :data:`LICENSE_ENTRY`, the license of the FMI headers it was compiled with.
+
     ``binary=False`` leaves the binary out (a source FMU only); ``cc`` and ``extra_flags`` are
     :func:`codegen.emit.fmu.host.compile_binary`'s. Other arguments as :func:`fmu_sources`.
     """
@@ -104,6 +108,9 @@ def fmu_files(cfg: Config, *, fmi: int = 2, numeric_type: str | None = None, bin
     if binary:
         path, blob = compile_binary(sources, md.model_identifier, fmi, cc=cc, extra_flags=extra_flags)
         files[path] = blob
+        # The binary is compiled with the standard's BSD-2-Clause headers, whose license asks a binary
+        # distribution to carry the notice; FMI's place for it is documentation/licenses/.
+        files[LICENSE_ENTRY] = (HEADER_DIR / "LICENSE.txt").read_text(encoding="utf-8")
     return md, files
 
 
