@@ -224,4 +224,5 @@ def test_targets_select_where_the_c_runs_and_a_bad_name_is_one_line(tmp_path, ca
     rep = verify_c_dir(load_config(PAPER), GENERATED, opts)
     (vr,) = rep.variants
     assert rep.ok and [t.target for t in vr.pil.targets] == ["cortex-m0"]
-    assert all(s.arm == "not run" for s in vr.scenarios)  # armv7 not chosen
+    assert all(s.arm == "not run (--target cortex-m0)" for s in vr.scenarios)  # armv7 not chosen
+    assert rep.arm == "ARMv7: not run (--target cortex-m0)" and vr.branches_ran == ("host", "cortex-m0")

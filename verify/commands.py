@@ -41,8 +41,13 @@ def cmd_verify(args) -> int:
     targets = None if args.target is None else tuple(t.strip() for t in args.target.split(",") if t.strip())
     if targets == ():
         raise CodegenError(f"--target: names no target (got {args.target!r})")
+    import os
+
+    # Under CI a branch of the C that no run exercised fails, as if --require-all-branches were given.
+    require_branches = args.require_all_branches or os.environ.get("CI") == "true"
     options = VerifyOptions(arm=args.arm, long_n=args.long, update_golden=args.update_golden, targets=targets,
-                            static=args.static == "on", traces=args.mdf, batch=args.batch)
+                            static=args.static == "on", traces=args.mdf, batch=args.batch,
+                            require_all_branches=require_branches)
     rep = verify_c_dir(cfg, args.c_dir, options)
     if args.static == "off":
         rep.notes.append("static rules and proof not run (--static off)")
@@ -146,6 +151,9 @@ def register(add) -> None:
     p.add_argument("--target", default=None, metavar="LIST",
                    help="where the C runs besides the host: comma-separated among armv7, cortex-m4f, cortex-m7, "
                         "cortex-m3, cortex-m0 (default: all; --arm says whether missing tools skip or fail)")
+    p.add_argument("--require-all-branches", action="store_true",
+                   help="fail when a target-only preprocessor branch of the C (e.g. the Thumb-1 product) is compiled "
+                        "by none of the targets run (default: the verdict names it; on under CI=true)")
     p.add_argument("--update-golden", action="store_true",
                    help="rewrite verify/golden/ from this run when every check passes")
     p.add_argument("--mdf", action="store_true",

@@ -34,6 +34,14 @@ def _variant_name(v: VariantResult) -> str:
     return f"{x.prefix} ({x.method}, {_NT[x.numeric_type]})"
 
 
+def _verdict(rep: VerifyReport) -> str:
+    """PASS or FAIL, and what a PASS did not check: the target-only branches no target of the run compiled."""
+    if not rep.ok:
+        return "FAIL"
+    gaps = [u for v in rep.variants for u in v.unexercised]
+    return "PASS, except: " + "; ".join(gaps) if gaps else "PASS"
+
+
 def _rows(rep: VerifyReport):
     for v in rep.variants:
         if v.problems:
@@ -49,8 +57,8 @@ def summary_table(rep: VerifyReport) -> str:
         out += _variant_lines(rep, v)
     if rep.assurance is not None:
         out += _assurance_lines(rep.assurance)
-    out.append(f"ARM: {rep.arm}")
-    out.append(("PASS" if rep.ok else "FAIL") + f": {sum(len(v.scenarios) for v in rep.variants)} scenario runs, "
+    out.append(rep.arm)
+    out.append(_verdict(rep) + f": {sum(len(v.scenarios) for v in rep.variants)} scenario runs, "
                f"{sum(s.ran for v in rep.variants for s in v.scenarios)} samples, {rep.seconds:.1f} s")
     return "\n".join(out) + "\n"
 
@@ -139,7 +147,32 @@ def _check_lines(name: str, v: VariantResult) -> list[str]:
                    else "; ".join(o.violations)))
     for n in v.objects_notes:
         out.append(f"objects {name}: {n}")
+    return out + _branch_lines(name, v)
+
+
+def _branch_lines(name: str, v: VariantResult) -> list[str]:
+    """The target-only preprocessor branches: which targets compile each, and whether this run exercised it."""
+    out = []
+    if v.branches is not None:
+        ran = set(v.branches_ran)
+        for b, ts in v.branches.target_only():
+            state = "exercised" if set(ts) & ran else ("NOT EXERCISED (required)" if v.branches_required
+                                                        else "not exercised")
+            out.append(f"branch  {name}: {b.label}: compiled by {', '.join(ts)}; {state}")
+    if v.branches_note:
+        out.append(f"branch  {name}: {v.branches_note}")
     return out
+
+
+def _branches_dict(v: VariantResult) -> dict | None:
+    if v.branches is None:
+        return None if not v.branches_note else {"note": v.branches_note}
+    ran = set(v.branches_ran)
+    return {"compared_on": list(v.branches_ran), "required": v.branches_required, "note": v.branches_note,
+            "not_asked": dict(v.branches.unavailable), "not_exercised": v.unexercised,
+            "target_only": [{"file": b.file, "line": b.line, "directive": b.directive, "functions": list(b.functions),
+                             "compiled_by": list(ts), "exercised": bool(set(ts) & ran)}
+                            for b, ts in v.branches.target_only()]}
 
 
 def _scenario_lines(name: str, v: VariantResult) -> list[str]:
@@ -227,9 +260,9 @@ _BOUNDS_NOTE = [
 def _md_summary(rep: VerifyReport) -> list[str]:
     """The title, the verdict and the table of every scenario run."""
     L = [f"# codegen verify: `{rep.c_dir}` against `{rep.config}`", "",
-         f"Result: **{'PASS' if rep.ok else 'FAIL'}** (exit status {rep.exit_status}). Plant: "
+         f"Result: **{_verdict(rep)}** (exit status {rep.exit_status}). Plant: "
          f"{'ARX design model' if rep.plant == 'arx' else 'physical valve-clutch simulator'}. "
-         f"ARM: {rep.arm}.", ""]
+         f"{rep.arm}.", ""]
     rows = []
     for v, s in _rows(rep):
         if s is None:
@@ -269,8 +302,22 @@ def _md_variant(v: VariantResult) -> list[str]:
     if v.other_type:
         L += _md_regression(v)
     L.append("")
-    L += _md_replays(v) + _md_coverage(v)
+    L += _md_replays(v) + _md_coverage(v) + _md_branches(v)
     L.append("")
+    return L
+
+
+def _md_branches(v: VariantResult) -> list[str]:
+    """The target-only branches as a table: compiled by, exercised in this run."""
+    if v.branches is None:
+        return ["", f"Target-only branches: {v.branches_note}."] if v.branches_note else []
+    rows = [(f"`{b.file}:{b.line}`", ", ".join(b.functions) or "-", f"`{b.directive}`", ", ".join(ts),
+             "yes" if set(ts) & set(v.branches_ran) else "**no**") for b, ts in v.branches.target_only()]
+    L = ["", f"Target-only preprocessor branches (verify/targets/branches.py; outputs compared on "
+         f"{', '.join(v.branches_ran) or 'no target'}):", ""]
+    L += _md_table(("branch", "defines", "directive", "compiled by", "exercised"), rows) if rows else ["none."]
+    if v.branches_note:
+        L += ["", f"Note: {v.branches_note}."]
     return L
 
 
@@ -400,6 +447,7 @@ def _scenario_dict(s: ScenarioResult) -> dict:
 def report_json(rep: VerifyReport) -> str:
     data = {
         "config": rep.config, "c_dir": rep.c_dir, "plant": rep.plant, "arm": rep.arm, "ok": rep.ok,
+        "verdict": _verdict(rep),
         "exit_status": rep.exit_status, "notes": rep.notes,
         "variants": [{
             "prefix": v.variant.prefix, "method": v.variant.method, "numeric_type": v.variant.numeric_type,
@@ -413,7 +461,7 @@ def report_json(rep: VerifyReport) -> str:
                         for o in v.objects],
             "objects_notes": v.objects_notes,
             "pil": None if v.pil is None else v.pil.as_dict(), "pil_note": v.pil_note,
-            "batch": v.batch, "batch_note": v.batch_note,
+            "batch": v.batch, "batch_note": v.batch_note, "branches": _branches_dict(v),
             "structural": None if v.structural is None else v.structural.as_dict(),
             "structural_note": v.structural_note,
             "coverage": None if v.coverage is None else {

@@ -203,7 +203,14 @@ def _verification_ctx(ev: VariantEvidence) -> dict:
                 "verdict": "ok" if o["ok"] else "; ".join(o["violations"])} for o in v.get("objects", [])]
     batch = "; ".join(f"{b['scenario']}: {b['instances']} x {b['samples']} "
                       f"{'bit-exact' if b['bit_exact'] else 'MISMATCH'}" for b in v.get("batch", []))
+    br = v.get("branches") or {}
+    branches = [{**b, "functions": ", ".join(b["functions"]), "compiled_by": ", ".join(b["compiled_by"])}
+                for b in br.get("target_only", [])]
+    branches_note = (f"Compiled by each target's own preprocessor; outputs compared on "
+                     f"{', '.join(br.get('compared_on', [])) or 'no target'}." if "target_only" in br
+                     else br.get("note") or "not analysed")
     return {"prefix": ev.prefix, "c": ev.files["c"], "problems": v.get("interface_problems", []), "scenarios": scen,
+            "branches": branches, "branches_note": branches_note,
             "mismatches": mism, "golden": golden, "coverage": cov, "coverage_gaps": gaps, "structural": structural,
             "mcdc": mcdc, "pil": pil, "pil_note": v.get("pil_note", ""), "objects": objects,
             "objects_notes": v.get("objects_notes", []), "batch": batch}
@@ -329,6 +336,7 @@ def render_report(inputs: ReportInputs, c_dir: Path | str, studies: tuple[dict, 
         out[name] = env.get_template(template).render(**base, page=name, **ctx)
 
     page("index.html", "index.html.j2", title="Summary", ok=bool(data["ok"]), exit_status=data.get("exit_status"),
+         verdict=data.get("verdict", "PASS" if data["ok"] else "FAIL"),
          trace_ok=all(o.verdict == PASS for o in own), plant=data.get("plant", ""),
          variants=[{"prefix": ev.prefix, "method": ev.method, "numeric_type": ev.numeric_type,
                     "sha256": ev.ctx["sha256"]} for ev in inputs.variants],

@@ -104,6 +104,17 @@ def _target_checks(p: str, v: dict) -> list[Verdict]:
     for n in v.get("objects_notes", []):
         out.append(Verdict("Object rules", p, FAIL if n.startswith("failed") else NOT_RUN, n,
                            f"verification.html#{p}-objects"))
+    br = v.get("branches")
+    if br is not None and "target_only" in br:
+        missing = br["not_exercised"]
+        out.append(Verdict("Target-only branches exercised", p,
+                           PASS if not missing else (FAIL if br["required"] else NOT_RUN),
+                           "; ".join(missing) or f"{len(br['target_only'])} target-only branches, each compiled by a "
+                                                 f"target the run compared on ({', '.join(br['compared_on'])})",
+                           f"verification.html#{p}-branches"))
+    elif br is not None:
+        out.append(Verdict("Target-only branches exercised", p, FAIL if br["note"].startswith("failed") else NOT_RUN,
+                           br["note"], f"verification.html#{p}-branches"))
     for b in v.get("batch", []):
         out.append(Verdict(f"Batched SIL {b['scenario']}", p, _ok(b["bit_exact"]),
                            f"{b['instances']} x {b['samples']} samples", f"verification.html#{p}-sil"))

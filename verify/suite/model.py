@@ -75,6 +75,18 @@ class VariantResult:
     fault: Fault | None = None                     # the host C crashed, aborted or hung (verify.binding.isolation)
     batch: list = field(default_factory=list)      # --batch M: one summary dict per scenario (verify.sil.batched)
     batch_note: str = ""
+    branches: object = None                        # verify.targets.branches.BranchMap of the variant's files
+    branches_ran: tuple[str, ...] = ()             # the targets on which the C's outputs were compared bit for bit
+    branches_note: str = ""
+    branches_required: bool = False                # --require-all-branches: an unexercised branch fails
+
+    @property
+    def unexercised(self) -> list[str]:
+        """``"<branch> not exercised (needs <targets>)"`` for each target-only branch no target of the run compiles."""
+        if self.branches is None:
+            return []
+        return [f"{b.label} not exercised (needs {' or '.join(ts)})"
+                for b, ts in self.branches.not_exercised(set(self.branches_ran))]
 
     @property
     def coverage_ok(self) -> bool:
@@ -86,7 +98,8 @@ class VariantResult:
                 and (self.golden is None or self.golden.ok) and all(o.ok for o in self.objects)
                 and not any(n.startswith("failed") for n in self.objects_notes)
                 and self.coverage_ok and all(m is None for _, _, m in self.directed)
-                and self.pil_ok and self.structural_ok and all(b["bit_exact"] for b in self.batch))
+                and self.pil_ok and self.structural_ok and all(b["bit_exact"] for b in self.batch)
+                and not (self.branches_required and (self.unexercised or self.branches_note.startswith("failed"))))
 
     @property
     def structural_ok(self) -> bool:
@@ -170,6 +183,10 @@ class VerifyOptions:
     batch : int
         Also run every scenario over ``batch`` network seeds at once, M instances of the C per call
         against the array twin (:mod:`verify.sil.batched`; float variants); 0: not run.
+    require_all_branches : bool
+        Fail when a target-only preprocessor branch of the C (:mod:`verify.targets.branches`) is
+        compiled by none of the targets the run compared bit for bit (``codegen verify`` sets it with
+        ``--require-all-branches`` and under ``CI=true``); otherwise the verdict names it as not exercised.
 
     Raises
     ------
@@ -192,6 +209,7 @@ class VerifyOptions:
     static: bool = False
     traces: bool = False
     batch: int = 0
+    require_all_branches: bool = False
 
     def __post_init__(self) -> None:
         if self.arm not in ARM_MODES:

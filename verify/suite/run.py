@@ -17,8 +17,8 @@ from verify.regression.golden import golden_path
 from verify.sil.scenarios import default_scenarios
 from verify.suite.host import HostTask, host_checks
 from verify.suite.model import ScenarioResult, VariantResult, VerifyOptions, VerifyReport, one_line
-from verify.suite.target_checks import (arm_check, arm_tools, chosen_targets, cortex_m4_figures, object_rules,
-                                        pil_check, reset_args, structural_check)
+from verify.suite.target_checks import (arm_check, arm_tools, chosen_targets, compared_targets, cortex_m4_figures,
+                                        object_rules, pil_check, reset_args, structural_check, target_branches)
 
 __all__ = ["verify_c_dir"]
 
@@ -35,6 +35,8 @@ class _Run:
     arm_on: bool
     pil_targets: tuple[str, ...]
     progress: Callable[[str], None] | None
+    chosen: tuple[str, ...] = ()   # every target of --target (or all)
+    arm_text: str = ""             # the ARMv7 line: what ran, or why it did not
 
 
 def verify_c_dir(cfg: Config, c_dir: Path | str, options: VerifyOptions = VerifyOptions(), *,
@@ -72,11 +74,11 @@ def verify_c_dir(cfg: Config, c_dir: Path | str, options: VerifyOptions = Verify
     c_dir = Path(c_dir)
     variants = detect_variants(c_dir, cfg)
     pil_targets, chosen = chosen_targets(options.targets)
-    arm_on, arm_text = arm_tools(options.arm if "armv7" in chosen else "off")
+    arm_on, arm_text = arm_tools(options.arm, chosen)
     plant_kind = "arx" if cfg.model.source == "paper" else "physical"  # verify.sil.loop.make_plant's choice
     run = _Run(cfg, c_dir, options, Path(options.build_root).resolve(),
                default_scenarios(cfg, long_n=options.long_n, only=options.only, scale=options.scale),
-               tuple(v.prefix for v in variants), arm_on, pil_targets, progress)
+               tuple(v.prefix for v in variants), arm_on, pil_targets, progress, chosen, arm_text)
     notes: list[str] = []
     results: list[VariantResult] = []
     for v in variants:
@@ -111,10 +113,16 @@ def _verify_variant(run: _Run, vr: VariantResult) -> None:
         _settle_golden(vr, path, new_golden, o.update_golden)
     vr.cortex_m4, vr.cortex_m4_note = cortex_m4_figures(c_dir, v, o.arm)
     vr.objects, vr.objects_notes = object_rules(c_dir, v, o.arm)
-    vr.pil, vr.pil_note = pil_check(c_dir, v, cfg, runs, o.arm if run.pil_targets else "off", run.pil_targets)
+    if run.pil_targets:
+        vr.pil, vr.pil_note = pil_check(c_dir, v, cfg, runs, o.arm, run.pil_targets)
+    else:
+        vr.pil, vr.pil_note = None, f"not run (--target {','.join(run.chosen)}: no Cortex-M target)"
     if o.coverage and vr.fault is None and vr.coverage is not None:
         vr.structural, vr.structural_note = structural_check(c_dir, v, cfg, runs, vr.directed_seqs, run.build_root,
                                                         o.arm)
+    vr.branches, vr.branches_note = target_branches(c_dir, v)
+    vr.branches_ran = compared_targets(vr)
+    vr.branches_required = o.require_all_branches
 
 
 def _cross_build(run: _Run, v: CVariant) -> tuple[Path | None, str]:
@@ -137,6 +145,8 @@ def _replay_on_arm(run: _Run, vr: VariantResult, runs: dict, arm_bin, arm_fail: 
         sil = runs.get(res.scenario)
         if sil is not None and run.arm_on:
             res.arm, res.arm_ok = arm_check(arm_bin, arm_fail, sil, v, *resets)
+        elif sil is not None:
+            res.arm = run.arm_text.removeprefix("ARMv7: ")
         if progress:
             if sil is not None:
                 progress(f"{v.prefix} {res.scenario}: {sil.n} samples, bit-exact, {res.checked_on}")

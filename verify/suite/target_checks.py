@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import subprocess
 from pathlib import Path
 
 from codegen.base.config import Config
@@ -10,12 +11,15 @@ from verify.binding.cbuild import CBuildError
 from verify.binding.twin import CVariant, VerifyError, make_twin
 from verify.suite.model import one_line
 
-__all__ = ["arm_check", "arm_tools", "chosen_targets", "cortex_m4_figures", "object_rules", "pil_check", "reset_args",
-           "structural_check"]
+__all__ = ["arm_check", "arm_tools", "chosen_targets", "compared_targets", "cortex_m4_figures", "object_rules",
+           "pil_check", "reset_args", "structural_check", "target_branches"]
 
-def arm_tools(mode: str) -> tuple[bool, str]:
+def arm_tools(mode: str, chosen: tuple[str, ...]) -> tuple[bool, str]:
+    """(whether the ARMv7 replay runs, the report's ARMv7 line: what runs, or why it does not)."""
+    if "armv7" not in chosen:
+        return False, f"ARMv7: not run (--target {','.join(chosen)})"
     if mode == "off":
-        return False, "off (--arm off)"
+        return False, "ARMv7: not run (--arm off)"
     from verify.targets import arm
 
     try:
@@ -24,8 +28,9 @@ def arm_tools(mode: str) -> tuple[bool, str]:
     except arm.ToolNotFoundError as exc:
         if mode == "require":
             raise VerifyError(f"--arm require: {exc}") from None
-        return False, f"skipped: {exc}"
-    return True, f"{arm.ARM_LINUX_CC} {' '.join(arm.ARM_LINUX_FLAGS + arm.ARM_FPU_FLAGS)}, run under {arm.QEMU_ARM}"
+        return False, f"ARMv7: not run: {exc}"
+    return True, (f"ARMv7: {arm.ARM_LINUX_CC} {' '.join(arm.ARM_LINUX_FLAGS + arm.ARM_FPU_FLAGS)}, "
+                  f"run under {arm.QEMU_ARM}")
 
 
 def chosen_targets(targets: tuple[str, ...] | None) -> tuple[tuple[str, ...], tuple[str, ...]]:
@@ -114,7 +119,7 @@ _PIL_ORDER = ("prbs", "faults", "saturation", "loss_30", "step_up")
 def pil_check(c_dir: Path, v: CVariant, cfg: Config, runs: dict, arm_mode: str, targets: tuple[str, ...] = ()):
     """The recorded inputs of one scenario on the four Cortex-M machines under qemu-system-arm (verify.targets.pil)."""
     if arm_mode == "off":
-        return None, "off (--arm off)"
+        return None, "not run (--arm off)"
     name = next((n for n in _PIL_ORDER if n in runs), next(iter(runs), None))
     if name is None:
         return None, "not run (no bit-exact scenario)"
@@ -144,7 +149,7 @@ def object_rules(c_dir: Path, v: CVariant, arm_mode: str) -> tuple[list, list[st
     reports, notes = [], []
     for target in ("host", "cortex-m4f") + (("cortex-m0plus",) if v.numeric_type == "fixed" else ()):
         if target != "host" and arm_mode == "off":
-            notes.append(f"{target}: off (--arm off)")
+            notes.append(f"{target}: not checked (--arm off)")
             continue
         try:
             reports.append(objects.check_objects(c_dir, v.prefix, target))
@@ -159,7 +164,7 @@ def object_rules(c_dir: Path, v: CVariant, arm_mode: str) -> tuple[list, list[st
 
 def cortex_m4_figures(c_dir: Path, v: CVariant, arm_mode: str) -> tuple[dict | None, str]:
     if arm_mode == "off":
-        return None, "off (--arm off)"
+        return None, "not measured (--arm off)"
     from verify.targets.arm import ToolNotFoundError
     from verify.targets.cortex_m4 import cortex_m4_report
     from verify.targets.runner_io import RunnerError
@@ -174,3 +179,29 @@ def cortex_m4_figures(c_dir: Path, v: CVariant, arm_mode: str) -> tuple[dict | N
     return {"compiler": rep.compiler, "flags": " ".join(rep.flags), "text": t.text, "rodata": t.rodata,
             "data": t.data, "bss": t.bss, "step_stack_bytes": rep.step_stack, "step_stack_kind": rep.step_stack_kind,
             "step_callees": list(rep.step_callees), "instance_bytes": rep.instance_bytes}, ""
+
+
+def target_branches(c_dir: Path, v: CVariant):
+    """The variant's target-only preprocessor branches and the targets compiling each (verify.targets.branches)."""
+    from verify.targets.branches import branch_map
+
+    from codegen.base.cnames import file_names
+
+    try:
+        bm = branch_map(c_dir, tuple(file_names(v.prefix)))
+    except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
+        return None, f"failed: {one_line(exc)}"
+    missing = "; ".join(f"{t}: {why}" for t, why in bm.unavailable.items())
+    return bm, (f"not asked: {missing}" if missing else "")
+
+
+def compared_targets(vr) -> tuple[str, ...]:
+    """The targets on which the run compared the C's outputs with the twin (whatever the outcome)."""
+    ran = []
+    if any(s.ran for s in vr.scenarios):
+        ran.append("host")
+    if any(s.arm_ok is not None for s in vr.scenarios):
+        ran.append("armv7")
+    if vr.pil is not None:
+        ran += [t.target for t in vr.pil.targets if t.error is None]
+    return tuple(ran)
