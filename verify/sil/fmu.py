@@ -8,7 +8,7 @@ its modelDescription.xml, loads its binary and calls the FMI functions.
 and tick order), and :func:`compare_fmu_sil` then compares its outputs (u,
 status, row) and the plant's output with that SIL run bit for bit.
 
-FMPy is a test dependency (``pip install -e '.[test]'``), imported only here.
+FMPy is a test dependency (``pip install -e '.[test]'``); of the tool, only this module imports it.
 """
 
 from __future__ import annotations
