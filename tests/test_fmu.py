@@ -506,3 +506,32 @@ def test_the_identified_buffered_design_on_the_physical_plant_is_bit_for_bit_the
     sil = run_sil(b, make_twin(cfg, v.method, v.numeric_type), make_plant(cfg), sc, u0=cfg.model.u0, y0=cfg.model.y0)
     cmp = compare_fmu_sil(run_fmu_loop(fmu, tmp_path / "unzipped", cfg, sc, real=np.float32), sil)
     assert sil.bit_exact and cmp.bit_exact, cmp.text()
+
+
+def test_instantiation_refuses_another_build_or_interface_type_and_says_why(built):
+    s = built.stepper()
+    s.md.guid = "{00000000-0000-0000-0000-000000000000}"  # the modelDescription of another build
+    with pytest.raises(Exception, match="instantiate"):
+        s.instantiate()
+    assert "is not this FMU's" in s.log.text()
+    if built.fmi == 3:
+        from fmpy.fmi3 import FMU3Model, FMU3Slave
+
+        s = built.stepper()
+        fmu = FMU3Slave(guid=s.md.guid, unzipDirectory=s.unzip_dir, modelIdentifier="clutch_gpc", instanceName="x")
+        messages = []
+        with pytest.raises(Exception, match="instantiate"):
+            fmu.instantiate(eventModeUsed=True, logMessage=lambda env, st, cat, msg: messages.append(msg.decode()))
+        assert any("no event mode" in m for m in messages)
+        model = FMU3Model(guid=s.md.guid, unzipDirectory=s.unzip_dir, modelIdentifier="clutch_gpc", instanceName="x")
+        with pytest.raises(Exception, match="instantiate"):
+            model.instantiate(logMessage=lambda env, st, cat, msg: messages.append(msg.decode()))
+        assert any("co-simulation only" in m for m in messages)
+        # doStep's outputs: no event, no termination, no early return, the time reached.
+        s = built.stepper()
+        s.start()
+        T = built.cfg.T
+        assert s.fmu.doStep(0.0, T) == (False, False, False, T)
+        assert s.fmu.doStep(T, T)[3] == 2 * T
+        assert s.fmu.getFloat64([0]) == [2 * T]  # time
+        s.finish()
