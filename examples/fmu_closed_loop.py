@@ -35,6 +35,8 @@ CONFIG = ROOT / "configs" / "dq250.toml"
 FIGURE = ROOT / "docs" / "img" / "fmu_closed_loop.png"
 SCENARIO = "step_up"
 SHOWN = 500  # samples in the figure: the step at 0.1 s and its settling (the run is compared over all of it)
+# The matplotlib the committed figure was drawn with: another version may draw other bytes (tests/test_fmu.py).
+MATPLOTLIB = "3.11.2"
 
 
 def run(tmp: Path):

@@ -476,15 +476,22 @@ def test_the_command_prints_what_it_wrote_and_fails_in_one_line_writing_nothing(
 
 
 def test_the_docs_figure_is_made_through_fmpy_and_regenerates_byte_for_byte(tmp_path):
+    import importlib.util
+
+    import matplotlib
+
     need_tool("cc")
     need_fmpy()
-    out = tmp_path / "fig.png"
-    proc = subprocess.run([sys.executable, str(ROOT / "examples" / "fmu_closed_loop.py"), "--out", str(out)],
-                          capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
-    assert "FMU and SIL agree bit for bit over 2000 samples (u, status, row, y)" in proc.stdout
-    assert out.read_bytes() == (ROOT / "docs" / "img" / "fmu_closed_loop.png").read_bytes(), \
-        "rerun python examples/fmu_closed_loop.py"
+    spec = importlib.util.spec_from_file_location("fmu_closed_loop", ROOT / "examples" / "fmu_closed_loop.py")
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    cfg, fmu, sc, loop, cmp = example.run(tmp_path)
+    assert cmp.bit_exact and cmp.n == sc.n == 2000, cmp.text()
+    png = example.figure(cfg, fmu, sc, loop, cmp)
+    assert png == example.figure(cfg, fmu, sc, loop, cmp)  # the same run draws the same bytes
+    if matplotlib.__version__ != example.MATPLOTLIB:
+        pytest.skip(f"the committed figure was drawn with matplotlib {example.MATPLOTLIB}")
+    assert png == (ROOT / "docs" / "img" / "fmu_closed_loop.png").read_bytes(), "rerun python examples/fmu_closed_loop.py"
 
 
 def test_the_identified_buffered_design_on_the_physical_plant_is_bit_for_bit_the_sil(tmp_path):
