@@ -161,3 +161,32 @@ def test_the_committed_fixed_c_passes_with_every_branch_required(tmp_path):
     proc, data = _verify(FIXED, tmp_path / "d", "--target", "host,cortex-m0", "--require-all-branches")
     assert proc.returncode == 0, proc.stdout[-3000:]
     assert data["verdict"] == "PASS" and data["variants"][0]["branches"]["not_exercised"] == []
+
+
+def test_target_only_code_is_covered_on_its_target_and_a_line_never_run_fails(tmp_path):
+    """A line added to the Thumb-1 product that no input reaches: the Cortex-M0's instruction trace finds it
+    not executed (the host's gcov never compiles it), and the run fails."""
+    for tool in ("cc", "arm-none-eabi-gcc", "qemu-system-arm"):
+        need_tool(tool)
+    c_dir = tmp_path / "c"
+    shutil.copytree(FIXED, c_dir)
+    c = c_dir / "clutch_gpc.c"
+    text = c.read_text()
+    (thumb,) = [b for b in code_branches(text, "clutch_gpc.c") if "__thumb__" in b.directive]
+    lines = text.splitlines(keepends=True)
+    body = next(n for n in thumb.code_lines if lines[n - 1].startswith("{"))  # the product's opening brace
+    lines.insert(body, "    if (a == 0x7ffffff1) {\n        return 1;\n    }\n")
+    c.write_text("".join(lines))
+    proc, data = _verify(c_dir, tmp_path / "r", "--target", "cortex-m0", "--arm", "require")
+    assert proc.returncode == 1, proc.stdout[-2000:]
+    gaps = data["variants"][0]["branches"]["target_gaps"]
+    assert gaps and all(g.endswith("not executed on cortex-m0") for g in gaps)
+    assert any(g.startswith(f"clutch_gpc.c:{body + 2} ") for g in gaps), gaps  # the return line
+    assert "UNCOVERED clutch_gpc (gain_scheduled, fixed): clutch_gpc.c:" in proc.stdout
+    (t,) = data["variants"][0]["pil"]["targets"]
+    assert t["bit_exact"]  # the outputs agree: only the coverage finds it
+    # The unchanged C on the same target: every line of the Thumb-1 product executed.
+    proc, data = _verify(FIXED, tmp_path / "s", "--target", "cortex-m0", "--arm", "require")
+    assert proc.returncode == 0 and data["variants"][0]["branches"]["target_gaps"] == []
+    (cov,) = [x for x in data["variants"][0]["branches"]["target_coverage"] if x["target"] == "cortex-m0"]
+    assert cov["lines_with_code"] and cov["lines_executed"] == cov["lines_with_code"]

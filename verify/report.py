@@ -155,10 +155,16 @@ def _branch_lines(name: str, v: VariantResult) -> list[str]:
     out = []
     if v.branches is not None:
         ran = set(v.branches_ran)
+        cov = {(b.line, b.file): [] for b, _ in v.branches.target_only()}
+        for b, t, code, run in v.target_coverage:
+            cov[(b.line, b.file)].append(f"{len(run)}/{len(code)} lines with code executed on {t}")
         for b, ts in v.branches.target_only():
             state = "exercised" if set(ts) & ran else ("NOT EXERCISED (required)" if v.branches_required
                                                         else "not exercised")
-            out.append(f"branch  {name}: {b.label}: compiled by {', '.join(ts)}; {state}")
+            measured = cov[(b.line, b.file)]
+            out.append(f"branch  {name}: {b.label}: compiled by {', '.join(ts)}; {state}"
+                       + (f" ({'; '.join(measured)})" if measured else ""))
+        out += [f"UNCOVERED {name}: {g}" for g in v.target_gaps]
     if v.branches_note:
         out.append(f"branch  {name}: {v.branches_note}")
     return out
@@ -169,6 +175,9 @@ def _branches_dict(v: VariantResult) -> dict | None:
         return None if not v.branches_note else {"note": v.branches_note}
     ran = set(v.branches_ran)
     return {"compared_on": list(v.branches_ran), "required": v.branches_required, "note": v.branches_note,
+            "target_coverage": [{"file": b.file, "line": b.line, "target": t, "lines_with_code": list(code),
+                                 "lines_executed": list(run)} for b, t, code, run in v.target_coverage],
+            "target_gaps": v.target_gaps,
             "not_asked": dict(v.branches.unavailable), "not_exercised": v.unexercised,
             "target_only": [{"file": b.file, "line": b.line, "directive": b.directive, "functions": list(b.functions),
                              "compiled_by": list(ts), "exercised": bool(set(ts) & ran)}
@@ -311,11 +320,17 @@ def _md_branches(v: VariantResult) -> list[str]:
     """The target-only branches as a table: compiled by, exercised in this run."""
     if v.branches is None:
         return ["", f"Target-only branches: {v.branches_note}."] if v.branches_note else []
+    measured: dict = {}
+    for b, t, code, run in v.target_coverage:
+        measured.setdefault((b.file, b.line), []).append(f"{t}: {len(run)}/{len(code)}")
     rows = [(f"`{b.file}:{b.line}`", ", ".join(b.functions) or "-", f"`{b.directive}`", ", ".join(ts),
-             "yes" if set(ts) & set(v.branches_ran) else "**no**") for b, ts in v.branches.target_only()]
+             "yes" if set(ts) & set(v.branches_ran) else "**no**", "; ".join(measured.get((b.file, b.line), [])) or "-")
+            for b, ts in v.branches.target_only()]
     L = ["", f"Target-only preprocessor branches (verify/targets/branches.py; outputs compared on "
          f"{', '.join(v.branches_ran) or 'no target'}):", ""]
-    L += _md_table(("branch", "defines", "directive", "compiled by", "exercised"), rows) if rows else ["none."]
+    L += _md_table(("branch", "defines", "directive", "compiled by", "exercised",
+                    "lines with code executed on the target (PIL instruction trace)"), rows) if rows else ["none."]
+    L += [f"- **uncovered**: {g}" for g in v.target_gaps]
     if v.branches_note:
         L += ["", f"Note: {v.branches_note}."]
     return L

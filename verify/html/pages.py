@@ -204,7 +204,12 @@ def _verification_ctx(ev: VariantEvidence) -> dict:
     batch = "; ".join(f"{b['scenario']}: {b['instances']} x {b['samples']} "
                       f"{'bit-exact' if b['bit_exact'] else 'MISMATCH'}" for b in v.get("batch", []))
     br = v.get("branches") or {}
-    branches = [{**b, "functions": ", ".join(b["functions"]), "compiled_by": ", ".join(b["compiled_by"])}
+    measured: dict = {}
+    for c in br.get("target_coverage", []):
+        measured.setdefault((c["file"], c["line"]), []).append(
+            f"{c['target']}: {len(c['lines_executed'])}/{len(c['lines_with_code'])}")
+    branches = [{**b, "functions": ", ".join(b["functions"]), "compiled_by": ", ".join(b["compiled_by"]),
+                 "measured": "; ".join(measured.get((b["file"], b["line"]), [])) or "-"}
                 for b in br.get("target_only", [])]
     branches_note = (f"Compiled by each target's own preprocessor; outputs compared on "
                      f"{', '.join(br.get('compared_on', [])) or 'no target'}." if "target_only" in br

@@ -112,6 +112,14 @@ def _target_checks(p: str, v: dict) -> list[Verdict]:
                            "; ".join(missing) or f"{len(br['target_only'])} target-only branches, each compiled by a "
                                                  f"target the run compared on ({', '.join(br['compared_on'])})",
                            f"verification.html#{p}-branches"))
+        cov, gaps = br.get("target_coverage", []), br.get("target_gaps", [])
+        out.append(Verdict("Target-only code covered on its targets", p,
+                           FAIL if gaps else (PASS if cov else NOT_RUN),
+                           "; ".join(gaps) or (f"{sum(len(c['lines_executed']) for c in cov)}/"
+                                               f"{sum(len(c['lines_with_code']) for c in cov)} lines with code "
+                                               f"executed (PIL instruction trace)" if cov else
+                                               "no Cortex-M target compiling it ran"),
+                           f"verification.html#{p}-branches"))
     elif br is not None:
         out.append(Verdict("Target-only branches exercised", p, FAIL if br["note"].startswith("failed") else NOT_RUN,
                            br["note"], f"verification.html#{p}-branches"))

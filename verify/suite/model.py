@@ -81,6 +81,26 @@ class VariantResult:
     branches_required: bool = False                # --require-all-branches: an unexercised branch fails
 
     @property
+    def target_coverage(self) -> list[tuple[object, str, tuple[int, ...], tuple[int, ...]]]:
+        """(branch, target, its lines with instructions there, those the target's run executed) for each
+        target-only branch and each Cortex-M target of the run that compiles it (the PIL's instruction trace)."""
+        if self.branches is None or self.pil is None:
+            return []
+        out = []
+        for b, ts in self.branches.target_only():
+            for t in self.pil.targets:
+                if t.target in ts and t.error is None and t.code_lines:
+                    code = tuple(n for n in b.code_lines if n in set(t.code_lines))
+                    out.append((b, t.target, code, tuple(n for n in code if n in set(t.lines_run))))
+        return out
+
+    @property
+    def target_gaps(self) -> list[str]:
+        """The lines of target-only code that a target compiling it ran without executing."""
+        return [f"{b.file}:{n} ({b.label.split(' ', 1)[1]}) not executed on {t}"
+                for b, t, code, ran in self.target_coverage for n in code if n not in ran]
+
+    @property
     def unexercised(self) -> list[str]:
         """``"<branch> not exercised (needs <targets>)"`` for each target-only branch no target of the run compiles."""
         if self.branches is None:
@@ -99,7 +119,8 @@ class VariantResult:
                 and not any(n.startswith("failed") for n in self.objects_notes)
                 and self.coverage_ok and all(m is None for _, _, m in self.directed)
                 and self.pil_ok and self.structural_ok and all(b["bit_exact"] for b in self.batch)
-                and not (self.branches_required and (self.unexercised or self.branches_note.startswith("failed"))))
+                and not (self.branches_required and (self.unexercised or self.branches_note.startswith("failed")))
+                and not self.target_gaps)
 
     @property
     def structural_ok(self) -> bool:

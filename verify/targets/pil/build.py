@@ -228,7 +228,9 @@ def build_pil(c_dir: Path | str, prefix: str, target: Target | str, real: str | 
     c_dir, real, files = check_generated_c(c_dir, prefix, real)
     cc = find_tool(BARE_CC)
     nm, objdump, size = find_tool(BARE_NM), find_tool(BARE_OBJDUMP), find_tool(BARE_SIZE)
-    flags = (*target.cpu_flags, *PIL_OPT_FLAGS, *SPECS, *STRICT_FLAGS, *extra_flags)
+    # -g: the DWARF line table maps the executed addresses to source lines (the target's own coverage);
+    # gcc's generated code does not depend on -g.
+    flags = (*target.cpu_flags, *PIL_OPT_FLAGS, "-g", *SPECS, *STRICT_FLAGS, *extra_flags)
     defines = (f"-DGPC_PREFIX={prefix}", f'-DGPC_HEADER="{prefix}.h"',
                f"-DGPC_REAL_SIZE={header_value_size(c_dir, prefix)}",
                f"-DGPC_BUFFERED={int(header_is_buffered(c_dir, prefix))}")

@@ -15,6 +15,11 @@
  * Counting is per translation block: a block is taken as executed whole once it
  * starts (no exception can cut a block short inside the step, which raises none);
  * START or STOP inside a block counts the block from or up to that instruction.
+ *
+ * With pcs=FILE the plugin also writes, at exit, the address of every instruction of
+ * every block that executed at least once (one hexadecimal address a line): the
+ * target's own statement coverage, mapped to source lines through the image's DWARF
+ * line table by verify/targets/pil/lines.py.
  */
 #include <inttypes.h>
 #include <stdio.h>
@@ -25,11 +30,17 @@
 
 QEMU_PLUGIN_EXPORT int qemu_plugin_version = QEMU_PLUGIN_VERSION;
 
-typedef struct {
+typedef struct block {
     uint64_t n;    /* instructions in the block */
     int64_t start; /* index of START in the block, or -1 */
     int64_t stop;  /* index of STOP in the block, or -1 */
+    int executed;  /* the block ran at least once (pcs=) */
+    uint64_t *addrs;   /* the instructions' addresses (pcs=), else NULL */
+    struct block *next; /* every block translated, for the exit report (pcs=) */
 } block_t;
+
+static const char *pcs_path;
+static block_t *all_blocks;
 
 static uint64_t start_addr;
 static uint64_t stop_addr;
@@ -48,8 +59,9 @@ static void emit(void)
 
 static void on_exec(unsigned int vcpu_index, void *userdata)
 {
-    const block_t *b = userdata;
+    block_t *b = userdata;
     (void)vcpu_index;
+    b->executed = 1;
     if (active) {
         if (b->stop >= 0) {
             count += (uint64_t)b->stop;
@@ -87,8 +99,23 @@ static void on_translate(qemu_plugin_id_t id, struct qemu_plugin_tb *tb)
     b->n = n;
     b->start = -1;
     b->stop = -1;
+    b->executed = 0;
+    b->addrs = NULL;
+    b->next = NULL;
+    if (pcs_path != NULL) {
+        b->addrs = malloc(n * sizeof *b->addrs + 1u);
+        if (b->addrs == NULL) {
+            qemu_plugin_outs("insn_count: out of memory\n");
+            abort();
+        }
+        b->next = all_blocks;
+        all_blocks = b;
+    }
     for (i = 0; i < n; ++i) {
         uint64_t a = qemu_plugin_insn_vaddr(qemu_plugin_tb_get_insn(tb, i));
+        if (b->addrs != NULL) {
+            b->addrs[i] = a;
+        }
         if (a == start_addr) {
             b->start = (int64_t)i;
         }
@@ -113,6 +140,21 @@ static void on_atexit(qemu_plugin_id_t id, void *userdata)
         (void)fprintf(out, "end %" PRIu64 "\n", n_counts);
         (void)fclose(out);
         out = NULL;
+    }
+    if (pcs_path != NULL) {
+        FILE *pcs = fopen(pcs_path, "w");
+        const block_t *b;
+        if (pcs == NULL) {
+            return; /* no file: the caller reports the missing coverage */
+        }
+        for (b = all_blocks; b != NULL; b = b->next) {
+            uint64_t i;
+            for (i = 0; b->executed && i < b->n; ++i) {
+                (void)fprintf(pcs, "%" PRIx64 "\n", b->addrs[i]);
+            }
+        }
+        (void)fprintf(pcs, "end\n");
+        (void)fclose(pcs);
     }
 }
 
@@ -141,6 +183,8 @@ QEMU_PLUGIN_EXPORT int qemu_plugin_install(qemu_plugin_id_t id, const qemu_info_
             have_stop = end != v && *end == '\0';
         } else if (parse(argv[i], "out", &v)) {
             path = v;
+        } else if (parse(argv[i], "pcs", &v)) {
+            pcs_path = v;
         } else {
             (void)fprintf(stderr, "insn_count: unknown argument %s\n", argv[i]);
             return -1;

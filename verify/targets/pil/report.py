@@ -12,6 +12,7 @@ from verify.targets.arm import ToolNotFoundError
 from verify.targets.expected import first_mismatch, twin_outputs
 from verify.targets.runner_io import RunnerError, RunnerOutputs, encode_stimulus
 from verify.binding.cbuild import CBuildError
+from verify.targets.pil.lines import lines_run
 from verify.targets.pil.build import DEFAULT_WORK_DIR, PIL_OPT_FLAGS, build_pil
 from verify.targets.pil.run import DEFAULT_TIMEOUT, run_image
 from verify.targets.pil.targets import DEFAULT_TARGETS, Target, get_target
@@ -42,6 +43,8 @@ class PilTargetReport:
     step_callees: tuple[str, ...] = ()
     instructions: tuple[int, float, int] | None = None       # min, mean, max per step
     seconds: float | None = None
+    code_lines: tuple[int, ...] = ()                         # lines of <prefix>.c with instructions in this image
+    lines_run: tuple[int, ...] = ()                          # those the run executed (the target's own coverage)
 
     @property
     def bit_exact(self) -> bool:
@@ -64,6 +67,7 @@ class PilTargetReport:
         d["step_callees"] = list(self.step_callees)
         d["cpu_flags"] = list(self.cpu_flags)
         d["instructions"] = None if self.instructions is None else list(self.instructions)
+        d["code_lines"], d["lines_run"] = list(self.code_lines), list(self.lines_run)
         return d
 
 
@@ -189,13 +193,16 @@ def pil_report(c_dir: Path | str, prefix: str, numeric_type: str, targets: Seque
         built = {"objects": dict(b.objects), "step_stack": b.step_stack, "step_stack_kind": b.step_stack_kind,
                  "step_callees": b.step_callees}
         try:
-            run = run_image(b, stim, count=count, timeout=timeout, work_dir=work_dir)
+            run = run_image(b, stim, count=count, timeout=timeout, work_dir=work_dir, trace=count)
         except ToolNotFoundError:
             raise
         except (CBuildError, RunnerError) as exc:
             rows.append(PilTargetReport(**base, **built, error=f"run: {_one_line(exc)}"))
             continue
         msg = first_mismatch(run.outputs, expected, inputs, names=(t.name, "twin"))
+        code, ran = (lines_run(b.elf, f"{prefix}.c", run.executed) if run.executed is not None
+                     else (frozenset(), frozenset()))
         rows.append(PilTargetReport(**base, **built, mismatch=msg, step_stack_measured=run.step_stack_measured,
-                                    instructions=run.instruction_stats, seconds=run.seconds))
+                                    instructions=run.instruction_stats, seconds=run.seconds,
+                                    code_lines=tuple(sorted(code)), lines_run=tuple(sorted(ran))))
     return PilReport(prefix, numeric_type, len(y), PIL_OPT_FLAGS, tuple(rows))

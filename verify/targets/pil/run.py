@@ -59,6 +59,8 @@ class PilRun:
         Whether the whole probe region was used (the figure is a lower bound).
     seconds : float
         Wall time of the QEMU run.
+    executed : frozenset of int or None
+        Address of every instruction executed at least once, when traced.
     """
 
     build: PilBuild
@@ -67,6 +69,7 @@ class PilRun:
     step_stack_measured: int | None = None
     step_stack_overflowed: bool = False
     seconds: float = 0.0
+    executed: frozenset[int] | None = field(default=None, repr=False)  # addresses run (``trace=True``)
 
     @property
     def instruction_stats(self) -> tuple[int, float, int] | None:
@@ -101,9 +104,20 @@ def _parse_counts(path: Path, what: str) -> np.ndarray:
     return counts
 
 
+def _parse_pcs(path: Path, what: str) -> frozenset[int]:
+    """The executed instruction addresses the plugin wrote (``pcs=``), checked complete by its ``end`` line."""
+    try:
+        lines = path.read_text().split()
+    except OSError:
+        raise RunnerError(f"{what}: the instruction trace wrote no address list") from None
+    if not lines or lines[-1] != "end":
+        raise RunnerError(f"{what}: the instruction trace's address list is incomplete")
+    return frozenset(int(a, 16) for a in lines[:-1])
+
+
 def run_image(build: PilBuild, stimulus: bytes, *, count: bool = False, plugin: Path | str | None = None,
               timeout: float = DEFAULT_TIMEOUT, work_dir: Path | str = DEFAULT_WORK_DIR,
-              qemu: str = QEMU_SYSTEM_ARM, extra_args: Sequence[str] = ()) -> PilRun:
+              qemu: str = QEMU_SYSTEM_ARM, extra_args: Sequence[str] = (), trace: bool = False) -> PilRun:
     """Run an image on a stimulus (the runner's binary format) under ``qemu-system-arm``.
 
     Parameters
@@ -114,6 +128,8 @@ def run_image(build: PilBuild, stimulus: bytes, *, count: bool = False, plugin: 
         From :func:`verify.targets.arm.encode_stimulus`.
     count : bool
         Count the instructions of every step with the TCG plugin.
+    trace : bool
+        With ``count``: also record the address of every instruction executed (``PilRun.executed``).
     plugin : path, optional
         The plugin (default: :func:`~verify.targets.pil.build.build_plugin` in ``work_dir``).
     timeout : float
@@ -143,7 +159,7 @@ def run_image(build: PilBuild, stimulus: bytes, *, count: bool = False, plugin: 
             if "," in str(plugin):
                 raise RunnerError(f"{plugin}: QEMU's option syntax does not allow a comma in the plugin path")
             cmd += ["-plugin", f"{plugin},start=0x{build.step_address:x},stop=0x{build.return_address:x},"
-                               f"out=insn.txt"]
+                               f"out=insn.txt" + (",pcs=pcs.txt" if trace else "")]
         cmd += list(extra_args)
         t0 = time.perf_counter()
         try:
@@ -163,6 +179,7 @@ def run_image(build: PilBuild, stimulus: bytes, *, count: bool = False, plugin: 
             raise RunnerError(f"{what}: the runner wrote no response")
         outputs = decode_outputs(out_path.read_bytes())
         counts = _parse_counts(tmp / "insn.txt", what) if count else None
+        executed = _parse_pcs(tmp / "pcs.txt", what) if count and trace else None
     stack, full = None, False
     for line in console.splitlines():
         if line.startswith("pil: step stack "):
@@ -171,7 +188,7 @@ def run_image(build: PilBuild, stimulus: bytes, *, count: bool = False, plugin: 
             stack = int(v.lstrip(">"))
     if counts is not None and len(counts) != len(outputs):
         raise RunnerError(f"{what}: {len(counts)} instruction counts for {len(outputs)} steps")
-    return PilRun(build, outputs, counts, stack, full, seconds)
+    return PilRun(build, outputs, counts, stack, full, seconds, executed)
 
 
 def run_pil_measured(c_dir: Path | str, prefix: str, target: Target | str, y, tau, new, r, *, u0: float = 0,
