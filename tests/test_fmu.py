@@ -542,3 +542,16 @@ def test_instantiation_refuses_another_build_or_interface_type_and_says_why(buil
         assert s.fmu.doStep(T, T)[3] == 2 * T
         assert s.fmu.getFloat64([0]) == [2 * T]  # time
         s.finish()
+
+
+def test_the_fmus_templates_and_headers_are_package_data_of_the_wheel():
+    import fnmatch
+    import tomllib
+
+    data = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
+    for package, folder in (("codegen.emit.templates", ROOT / "templates"), ("codegen.emit.fmu", HEADER_DIR.parent)):
+        files = [p.relative_to(folder).as_posix() for sub in ("fmu", "headers") for p in (folder / sub).glob("*")
+                 if p.is_file()]
+        assert files, folder
+        for name in files:
+            assert any(fnmatch.fnmatch(name, g) for g in data[package]), f"{package}: {name} is not in package-data"
