@@ -555,3 +555,51 @@ def test_the_fmus_templates_and_headers_are_package_data_of_the_wheel():
         assert files, folder
         for name in files:
             assert any(fnmatch.fnmatch(name, g) for g in data[package]), f"{package}: {name} is not in package-data"
+
+
+def _counts_probe(sources: dict[str, str], glue: str, where: Path):
+    """The glue's static fmu_counts, exported through a probe compiled with the FMU's own flags."""
+    import ctypes
+
+    files = {**sources, "glue.inc": glue,
+             "probe.c": ('#include "glue.inc"\n'
+                         '__attribute__((visibility("default"))) double probe_counts(double x, double scale, '
+                         'double lo, double hi) { return fmu_counts(x, scale, lo, hi); }\n')}
+    _, blob = compile_binary(files, "probe", 2)
+    where.write_bytes(blob)
+    probe = ctypes.CDLL(str(where)).probe_counts
+    probe.restype = ctypes.c_double
+    probe.argtypes = [ctypes.c_double] * 4
+    return probe
+
+
+def test_the_fixed_point_fmus_conversion_is_the_sils_sensor_model_on_every_edge(tmp_path):
+    """fmu_counts of the glue against codegen.design.fixed_formats.sensor_counts: ties to even, the
+    saturation at both ends of the word, NaN, infinities, subnormals and random values, bit for bit;
+    and a glue that rounds ties up is caught."""
+    import math
+
+    from codegen.design.fixed_formats import sensor_counts
+    from codegen.emit.fmu.build import fmu_sources
+
+    need_tool("cc")
+    _, sources = fmu_sources(_config("fixed"), fmi=2)
+    glue = sources.pop("clutch_gpc_fmi2.c")
+    tie = "(!(f < 0.5) && ((int64_t)t & 1) != 0)"
+    assert glue.count(tie) == 1
+    probe = _counts_probe(sources, glue, tmp_path / "probe.so")
+    mutant = _counts_probe(sources, glue.replace(tie, "(!(f < 0.5))"), tmp_path / "mutant.so")
+    fmt = make_twin(_config("fixed"), "gain_scheduled", "fixed").fmt
+    word = fmt.word
+    lo, hi = -(1 << (word - 1)), (1 << (word - 1)) - 1
+    rng = np.random.default_rng(5)
+    for frac in (fmt.y.frac, fmt.u.frac):
+        lsb, scale = math.ldexp(1.0, -frac), math.ldexp(1.0, frac)
+        xs = [math.nan, math.inf, -math.inf, 0.0, -0.0, 5e-324, -5e-324, 1e300, -1e300,
+              hi * lsb, (hi + 0.5) * lsb, (hi - 0.5) * lsb, lo * lsb, (lo - 0.5) * lsb, (lo + 0.5) * lsb]
+        ties = [(k + 0.5) * lsb for k in range(-6, 6)]  # to even
+        xs += ties + list(rng.uniform(lo * lsb * 1.1, hi * lsb * 1.1, 2000)) + list(rng.normal(0.0, 300 * lsb, 2000))
+        for x in xs:
+            got = probe(x, scale, float(lo), float(hi))
+            assert got == float(sensor_counts(float(x), frac, word)), (frac, x.hex() if x == x else x)
+        assert any(mutant(x, scale, float(lo), float(hi)) != float(sensor_counts(x, frac, word)) for x in ties)
