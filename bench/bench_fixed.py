@@ -1,4 +1,4 @@
-"""Benchmark: instructions per step of the fixed-point step against the float32 step, on Cortex-M0, M3 and M4F.
+"""Benchmark: instructions per step of the fixed-point step against the float32 step, on Cortex-M0, M3, M4F and M7.
 
 Run as ``python bench/bench_fixed.py [CONFIG] [--samples N] [--no-profile]``.
 Prints figures; asserts nothing.
@@ -10,21 +10,25 @@ fixed-point and the float32 variant are rendered into temporary folders
 the recorded controller inputs of that run are replayed on the bare-metal
 images of :mod:`verify.targets.pil` under ``qemu-system-arm``: the fixed point and
 float32 through soft float on the Cortex-M0 and M3, float32 (and, for
-reference, fixed point) on the Cortex-M4F. Instructions are counted per
-step by the PIL's TCG plugin (QEMU models no cycles: instructions, not
-cycles); each replay is also compared bit for bit with the twin.
+reference, fixed point) on the Cortex-M4F and M7. The coverage's directed
+vectors (:func:`verify.coverage.tables.directed_vectors`: every row, saturation,
+missing frames, rejected inputs) are replayed too, for the worst case.
+Instructions are counted per step by the PIL's TCG plugin (QEMU models no
+cycles: instructions, not cycles); each replay is also compared bit for bit
+with the twin.
 
-Printed per (target, variant): mean/max instructions per step, the
+Printed per (target, variant): mean/max instructions per step over the
+``prbs`` replay, the worst over it and the directed vectors, the
 controller's code size (text, rodata), the step's stack (own frame and the
 measured high-water mark with callees) and the run-time helpers it calls;
 then the ratios (the issue's target: float32 soft / fixed >= 10 on the M0),
 and, unless ``--no-profile``, where the fixed-point step's instructions go on
-the Cortex-M0: a single-step QEMU trace of a few steps, attributed to the
-functions of the image (the step's own code, the product helper,
-``__aeabi_uidiv``, ...). One more M0 row builds the fixed-point C with
-``-U__thumb__``, which compiles out the Thumb-1 branch of the product helper
-(``templates/gpc_fixed.c.j2``): the plain product, a call of libgcc's
-``__aeabi_lmul`` per term, as the helper was before.
+the Cortex-M0: a single-step QEMU trace of the first steps, attributed to the
+functions of the image and counted by mnemonic (the Thumb-1 multiply-subtract
+is inline: its four ``muls`` give the products per step). One more M0 row
+builds the fixed-point C with ``-U__thumb__``, which compiles out the Thumb-1
+branch (``templates/gpc_fixed.c.j2``): the plain product, a call of libgcc's
+``__aeabi_lmul`` per term.
 """
 
 from __future__ import annotations
@@ -39,6 +43,8 @@ import time
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
+
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -51,6 +57,7 @@ from verify.targets.pil import build as pbuild  # noqa: E402
 from verify.sil.scenarios import default_scenarios  # noqa: E402
 from verify.sil.loop import make_plant, run_sil  # noqa: E402
 from verify.binding.twin import CBinding, make_twin  # noqa: E402
+from verify.coverage.tables import directed_vectors  # noqa: E402
 
 __all__ = ["main"]
 
@@ -58,11 +65,11 @@ ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_CONFIG = ROOT / "configs" / "dq250.toml"
 SCENARIO = "prbs"
 RUNS = (("cortex-m0", "fixed"), ("cortex-m0", "float32"), ("cortex-m3", "fixed"), ("cortex-m3", "float32"),
-        ("cortex-m4f", "float32"), ("cortex-m4f", "fixed"))
+        ("cortex-m4f", "float32"), ("cortex-m4f", "fixed"), ("cortex-m7", "float32"), ("cortex-m7", "fixed"))
 # For comparison: the fixed-point C on the M0 with the product helper's Thumb-1 branch compiled out
 # (-U__thumb__: the plain product in the accumulator type, i.e. a call of libgcc's __aeabi_lmul).
 PLAIN_PRODUCT = ("cortex-m0", "fixed", ("-U__thumb__",))
-PROFILE_STEPS = 20
+PROFILE_STEPS = 200
 
 
 def _render(cfg, method: str, numeric_type: str, root: Path) -> Path:
@@ -89,6 +96,25 @@ def _record(cfg, method: str, numeric_type: str, c_dir: Path, build_root: Path, 
     return run, vectors, reset, want
 
 
+def _directed(cfg, method: str, numeric_type: str, like: np.ndarray):
+    """The coverage's directed vectors (every row, inputs over many decades, saturation, missing frames,
+    non-finite or out-of-range inputs, tau beyond the table) that start from the operating point, one after
+    the other: the longest paths of the step, for its worst case."""
+    twin = make_twin(cfg, method, numeric_type)
+    codec = codec_of(twin)
+    seqs = [seq for _, u0, y0, seq in directed_vectors(twin, cfg.model.u0, cfg.model.y0, cfg.compare.step)
+            if (u0, y0) == (cfg.model.u0, cfg.model.y0)]
+    rows = [x for seq in seqs for x in seq]
+    with np.errstate(over="ignore", invalid="ignore"):
+        y = np.array(codec.signals([x[0] for x in rows]), dtype=like.dtype)
+        r = np.array(codec.signals([x[3] for x in rows]), dtype=like.dtype)
+    vectors = {"y": y, "tau": np.array([min(int(x[1]), 65535) for x in rows], dtype=np.uint16),
+               "new": np.array([bool(x[2]) for x in rows]), "r": r}
+    reset = {"u0": codec.u_arg(cfg.model.u0), "y0": codec.y_arg(cfg.model.y0)}
+    want = expected.twin_outputs(make_twin(cfg, method, numeric_type), **vectors, **reset, state=True)
+    return vectors, reset, want
+
+
 def _functions(elf: Path) -> tuple[list[int], list[tuple[int, int, str]]]:
     nm = pbuild.find_tool(pbuild.BARE_NM)
     out = subprocess.run([nm, "-S", "--defined-only", str(elf)], capture_output=True, text=True, check=True).stdout
@@ -108,8 +134,20 @@ def _functions(elf: Path) -> tuple[list[int], list[tuple[int, int, str]]]:
     return [f[0] for f in funcs], funcs
 
 
-def _profile(build: pil.PilBuild, vectors: dict, reset: dict, work: Path, real: str) -> tuple[Counter, Counter, int]:
-    """Instructions per function (and calls) over PROFILE_STEPS steps, from a single-step exec trace."""
+def _mnemonics(elf: Path) -> dict[int, str]:
+    """pc -> mnemonic of every instruction of the image (objdump)."""
+    od = pbuild.find_tool(pbuild.BARE_OBJDUMP)
+    out = subprocess.run([od, "-d", "--no-show-raw-insn", str(elf)], capture_output=True, text=True, check=True).stdout
+    found = {}
+    for m in re.finditer(r"^\s*([0-9a-f]+):\s+([a-z][a-z0-9.]*)", out, re.M):
+        found[int(m.group(1), 16)] = m.group(2)
+    return found
+
+
+def _profile(build: pil.PilBuild, vectors: dict, reset: dict, work: Path,
+             real: str) -> tuple[Counter, Counter, int, Counter]:
+    """Instructions per function, calls, steps and instructions by mnemonic over PROFILE_STEPS steps, from a
+    single-step exec trace."""
     short = {k: v[:PROFILE_STEPS] for k, v in vectors.items()}
     stim = runner_io.encode_stimulus(**short, **reset, real=real, state=False)  # the recorded arrays carry the word
     log = work / f"exec-{build.target.name}-{real}.log"
@@ -117,7 +155,9 @@ def _profile(build: pil.PilBuild, vectors: dict, reset: dict, work: Path, real: 
     pcs = [int(m.group(1), 16) for m in re.finditer(r"Trace [^\[]*\[[0-9a-f]+/([0-9a-f]+)/", log.read_text())]
     log.unlink()
     starts, funcs = _functions(build.elf)
+    mnem = _mnemonics(build.elf)
     insns, calls = Counter(), Counter()
+    by_mnemonic = Counter()
     steps = 0
     i = 0
     while i < len(pcs):
@@ -131,11 +171,12 @@ def _profile(build: pil.PilBuild, vectors: dict, reset: dict, work: Path, real: 
             k = bisect.bisect_right(starts, pc) - 1
             name = funcs[k][2] if k >= 0 and pc < funcs[k][0] + max(funcs[k][1], 2) else "?"
             insns[name] += 1
+            by_mnemonic[mnem.get(pc, "?")] += 1
             if pc == funcs[k][0] and prev != name:
                 calls[name] += 1
             prev = name
         i = j
-    return insns, calls, steps
+    return insns, calls, steps, by_mnemonic
 
 
 def _helpers(build: pil.PilBuild) -> str:
@@ -162,11 +203,17 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{prefix} {nt}: SIL {SCENARIO} on the host, {run.n} samples, "
                   f"{'bit-exact' if run.bit_exact else 'MISMATCH'}; replaying {len(vectors['y'])} samples")
         rows = {}
+        worst = {}
+        directed = {nt: _directed(cfg, method, nt, rec[nt][1]["y"]) for nt in dirs}
         for target, nt in RUNS:
             _, vectors, reset, want = rec[nt]
             r = pil.run_pil_measured(dirs[nt], prefix, target, **vectors, **reset, real=nt, work_dir=work)
             msg = expected.first_mismatch(r.outputs, want, names=(target, "twin"))
-            rows[target, nt] = (r, msg)
+            dv, dreset, dwant = directed[nt]
+            w = pil.run_pil_measured(dirs[nt], prefix, target, **dv, **dreset, real=nt, work_dir=work)
+            wmsg = expected.first_mismatch(w.outputs, dwant, names=(target, "twin"))
+            rows[target, nt] = (r, msg if msg is not None else wmsg)
+            worst[target, nt] = w.instruction_stats[2]
         target, nt, flags = PLAIN_PRODUCT
         _, vectors, reset, want = rec[nt]
         plain = pil.run_pil_measured(dirs[nt], prefix, target, **vectors, **reset, real=nt, work_dir=work,
@@ -176,20 +223,24 @@ def main(argv: list[str] | None = None) -> int:
         print(f"Instructions per step of {prefix} ({method}, {Path(ns.config).name}; arm-none-eabi-gcc "
               f"{' '.join(pbuild.PIL_OPT_FLAGS)}; qemu-system-arm TCG plugin: instructions, not cycles)")
         print()
-        print("| target | FPU | variant | result | mean | max | text [B] | rodata [B] | step stack [B] own / measured "
-              "| helpers called by the step |")
-        print("| --- | --- | --- | --- | ---: | ---: | ---: | ---: | ---: | --- |")
+        n_directed = len(next(iter(directed.values()))[0]["y"])
+        print(f"(mean, max: the {SCENARIO} replay; worst: the max over it and {n_directed} samples of the coverage's "
+              "directed vectors, every row and path)")
+        print()
+        print("| target | FPU | variant | result | mean | max | worst | text [B] | rodata [B] | step stack [B] own / "
+              "measured | helpers called by the step |")
+        print("| --- | --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | --- |")
         for (target, nt), (r, msg) in rows.items():
             b = r.build
             _, avg, hi = r.instruction_stats
             s = b.controller
             label = nt if nt == "fixed" else ("float32, soft float" if not b.target.hard_float else "float32, FPU")
             print(f"| {target} | {b.target.fpu} | {label} | {'bit-exact' if msg is None else 'MISMATCH'} | "
-                  f"{avg:.1f} | {hi} | {s.text} | {s.rodata} | {b.step_stack} / {r.step_stack_measured} | "
-                  f"{_helpers(b)} |")
+                  f"{avg:.1f} | {hi} | {max(hi, worst[target, nt])} | {s.text} | {s.rodata} | {b.step_stack} / "
+                  f"{r.step_stack_measured} | {_helpers(b)} |")
         b, (_, avg, hi), s = plain.build, plain.instruction_stats, plain.build.controller
         print(f"| {PLAIN_PRODUCT[0]} | {b.target.fpu} | fixed, plain product ({' '.join(PLAIN_PRODUCT[2])}) | "
-              f"{'bit-exact' if plain_msg is None else 'MISMATCH'} | {avg:.1f} | {hi} | {s.text} | {s.rodata} | "
+              f"{'bit-exact' if plain_msg is None else 'MISMATCH'} | {avg:.1f} | {hi} | - | {s.text} | {s.rodata} | "
               f"{b.step_stack} / {plain.step_stack_measured} | {_helpers(b)} |")
         print()
 
@@ -214,7 +265,7 @@ def main(argv: list[str] | None = None) -> int:
         if not ns.no_profile:
             b = rows["cortex-m0", "fixed"][0].build
             _, vectors, reset, _ = rec["fixed"]
-            insns, calls, steps = _profile(b, vectors, reset, work, "fixed")
+            insns, calls, steps, by_mnemonic = _profile(b, vectors, reset, work, "fixed")
             total = sum(insns.values())
             print()
             print(f"Where the fixed-point step's instructions go on the cortex-m0 (single-step trace of the first "
@@ -226,6 +277,15 @@ def main(argv: list[str] | None = None) -> int:
                 c = calls.get(name, 0) if name != f"{prefix}_step" else steps
                 per_call = f"{n / c:.1f}" if c else "-"
                 print(f"| {name} | {n / steps:.1f} | {100.0 * n / total:.1f} % | {c / steps:.1f} | {per_call} |")
+            # The Thumb-1 multiply-subtract is one inline sequence of 19 instructions with four muls (the
+            # product of the setpoint's term two more): the products' share, from the muls executed.
+            products = by_mnemonic["muls"] / 4 / max(steps, 1)
+            print()
+            print(f"By instruction (per step): " + ", ".join(f"{m} {n / steps:.1f}" for m, n in
+                                                          by_mnemonic.most_common(12)))
+            print(f"Products per step {products:.1f} (muls / 4): about {19 * products:.0f} instructions in the "
+                  f"19-instruction multiply-subtract sequences, {total / max(steps, 1) - 19 * products:.0f} "
+                  "for the rest of the step")
     print(f"\n({time.perf_counter() - t_start:.1f} s)")
     return 0
 

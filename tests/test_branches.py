@@ -94,12 +94,13 @@ def test_the_armv7_line_names_the_tools_when_it_runs(mode):
     assert on and text.startswith("ARMv7: arm-linux-gnueabihf-gcc ") and text.endswith("run under qemu-arm")
 
 
-MUTANT_LINE = "hi -= (0u - (ub >> 31)) & ua;"
+MUTANT_LINE = '"sbcs %R[s], %[b]\\n\\t"'
 
 
 @pytest.fixture(scope="module")
 def mutant(tmp_path_factory):
-    """The fixed-point C with the Thumb-1 product's b < 0 correction deleted (wrong high word whenever b < 0)."""
+    """The fixed-point C with the Thumb-1 multiply-subtract's last subtract-with-carry deleted (a wrong high word
+    whenever a0 b1 >= 2^16)."""
     c_dir = tmp_path_factory.mktemp("mutant") / "c"
     shutil.copytree(FIXED, c_dir)
     c = c_dir / "clutch_gpc.c"
@@ -130,7 +131,7 @@ def test_the_mutant_passes_the_host_only_with_the_exception_stated(mutant, tmp_p
     assert verdict.split(": ", 1)[1].split(":")[-2].endswith("not exercised (needs cortex-m0)")
     assert data["verdict"].startswith("PASS, except:") and data["ok"] is True
     (branch,) = [b for b in data["variants"][0]["branches"]["target_only"] if not b["exercised"]]
-    assert branch["compiled_by"] == ["cortex-m0"] and branch["functions"] == ["clutch_gpc_mul"]
+    assert branch["compiled_by"] == ["cortex-m0"] and branch["functions"] == ["clutch_gpc_msub", "clutch_gpc_mul"]
     md = (tmp_path / "a" / "verify_report.md").read_text()
     assert "Result: **PASS, except: clutch_gpc.c:" in md and "ARMv7: not run (--target host)" in md
 
@@ -174,14 +175,17 @@ def test_target_only_code_is_covered_on_its_target_and_a_line_never_run_fails(tm
     text = c.read_text()
     (thumb,) = [b for b in code_branches(text, "clutch_gpc.c") if "__thumb__" in b.directive]
     lines = text.splitlines(keepends=True)
-    body = next(n for n in thumb.code_lines if lines[n - 1].startswith("{"))  # the product's opening brace
-    lines.insert(body, "    if (a == 0x7ffffff1) {\n        return 1;\n    }\n")
+    # The opening brace of the branch's last function, the setpoint term's product: one inlined copy (the
+    # multiply-subtract before it has one per term, whose copies share line-table rows).
+    body = [n for n in thumb.code_lines if lines[n - 1].startswith("{")][-1]
+    # A volatile statement: the compiler can neither drop the branch nor execute it unconditionally.
+    lines.insert(body, "    if (a == 0x7ffffff1) {\n        __asm__ volatile(\"nop\");\n    }\n")
     c.write_text("".join(lines))
     proc, data = _verify(c_dir, tmp_path / "r", "--target", "cortex-m0", "--arm", "require")
     assert proc.returncode == 1, proc.stdout[-2000:]
     gaps = data["variants"][0]["branches"]["target_gaps"]
     assert gaps and all(g.endswith("not executed on cortex-m0") for g in gaps)
-    assert any(g.startswith(f"clutch_gpc.c:{body + 2} ") for g in gaps), gaps  # the return line
+    assert any(g.startswith(f"clutch_gpc.c:{body + 2} ") for g in gaps), gaps  # the nop line
     assert "UNCOVERED clutch_gpc (gain_scheduled, fixed): clutch_gpc.c:" in proc.stdout
     (t,) = data["variants"][0]["pil"]["targets"]
     assert t["bit_exact"]  # the outputs agree: only the coverage finds it

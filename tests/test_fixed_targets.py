@@ -228,8 +228,8 @@ def test_pil_replays_the_recorded_runs_bit_for_bit_with_figures(gen, work, sil, 
             text = rep.format()
             assert f"| {target} |" in text and "bit-exact" in text and f"{mean:.1f}" in text
     if target == "cortex-m0":
-        # The Thumb-1 product helper is what runs there, not libgcc's 64 x 64-bit multiply.
-        assert f"{prefix}_mul" in callees and "__aeabi_lmul" not in callees, callees
+        # The Thumb-1 multiply-subtract is inline there: no call of libgcc's 64 x 64-bit multiply, nor any other.
+        assert "__aeabi_lmul" not in callees and f"{prefix}_mul" not in callees, callees
 
 
 def test_every_pil_target_equals_the_twin_on_extreme_counts(gen, work, extreme, extreme_want):
@@ -292,7 +292,9 @@ def test_cortex_m0plus_build_is_warning_free_and_references_no_float_helper(gen,
         out = subprocess.run([nm, "-u", str(obj)], capture_output=True, text=True, check=True).stdout
         undefined |= {line.split()[-1] for line in out.splitlines() if line.strip()}
     assert not [n for n in undefined if n.startswith(("__aeabi_f", "__aeabi_d")) or FLOAT_HELPER.fullmatch(n)]
-    assert undefined <= {"__aeabi_uidiv", "memset", "memcpy", f"{prefix}_tables"}, undefined
+    # __gnu_thumb1_case_*: libgcc's table jump of the R terms' switch (Thumb-1 has no tbb); integer only.
+    assert {n for n in undefined if not n.startswith("__gnu_thumb1_case_")} <= \
+        {"__aeabi_uidiv", "memset", "memcpy", f"{prefix}_tables"}, undefined
 
 
 def _inject_float(src: Path, dst: Path) -> None:

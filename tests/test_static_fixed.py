@@ -287,10 +287,11 @@ def test_the_buffered_receiver_in_16_bit_words_as_loops_is_proved(proofs):
     # The interpolation's relation, asserted in the C, proved by WP from div_round's contract.
     assert [p.file for p in named["interpolated"]] == ["clutch_gpc_buf.c"]
     assert all(p.kind == "postcondition" for p in named["rounded"])
-    # The step's loops: their assigns clauses, proved by WP.
+    # The step's loops (the y history with S, the R terms up to the row's count, the du history's shift):
+    # their assigns clauses, proved by WP.
     loops = [p for p in r.properties if p.file == "clutch_gpc_buf.c" and p.kind == "assigns clause"
              and p.function == "main"]
-    assert len(loops) == 2 and all(p.status == "valid" for p in loops)
+    assert len(loops) == 3 and all(p.status == "valid" for p in loops)
 
 
 def _not_valid(r, name: str) -> bool:

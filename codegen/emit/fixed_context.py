@@ -66,7 +66,8 @@ def fixed_render_context(v: VariantDesign, fixed: FixedDesign, *, y_unit: str, u
         "sha256": design_digest(design),
         "numeric_type": "fixed",
         "fixed": True,
-        "names": dict(base["names"]),
+        # acc - a b, the fixed-point step's multiply-subtract (one inline sequence on Thumb-1 cores)
+        "names": {**base["names"], "msub": f"{base['prefix']}_msub"},
         "real": C_TYPES[fmt.word],
         "real_bytes": word_bytes,
         "rows": rows,

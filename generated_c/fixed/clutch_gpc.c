@@ -25,41 +25,67 @@ typedef uint64_t clutch_gpc_uacc_t;
 /* --- arithmetic: exact products and sums in the accumulator, one rounding back to the voltage --- */
 
 #if defined(__thumb__) && !defined(__thumb2__)
-/** The exact product of a coefficient and a signal (both words; the accumulator holds twice their width),
- *  for Thumb-1 (Cortex-M0/M0+/M1/M23: no 32 x 32 -> 64 multiply; the compiler would call a general
- *  64 x 64-bit library multiply). The same value as the product in the accumulator type, in 32-bit
- *  unsigned operations only: the low word is one multiply; the high word of the unsigned product is
- *  put together from four 16 x 16-bit partial products (no partial sum exceeds 2^32 - 1), then made the
- *  signed product's by subtracting b if a < 0 and a if b < 0 (mod 2^32); a zero operand (padding of
- *  the table rows, a zero increment) gives 0 at once. Out of line: the calls are cheaper than 17 inline
- *  copies on eight low registers. The conversion back to the signed type avoids the
- *  implementation-defined conversion of an unsigned value above its maximum. */
-static clutch_gpc_acc_t clutch_gpc_mul(clutch_gpc_real_t a, clutch_gpc_real_t b)
+/** acc - a b, exact, for a coefficient and a signal (both words; the accumulator holds twice their width),
+ *  on Thumb-1 (Cortex-M0/M0+/M1/M23: no 32 x 32 -> 64 multiply; the compiler would call a general
+ *  64 x 64-bit library multiply, and C has no carry to build the high word from 16-bit partial products
+ *  cheaply). With a = a1 2^16 + a0 and b = b1 2^16 + b0 (a1, b1 the signed high halves, a0, b0 the unsigned
+ *  low ones), a b = a1 b1 2^32 + (a1 b0 + a0 b1) 2^16 + a0 b0: four 32-bit multiplies whose products fit
+ *  32 bits (|a1 b0| < 2^31, a0 b0 < 2^32), subtracted from the 64-bit sum with the carry flag (the sum
+ *  is exact modulo 2^64, and the true one fits the accumulator): 19 instructions, inline (no call). The only assembly of the C (MISRA C:2012 Dir 4.3:
+ *  encapsulated in this function; the other targets and the analysers see the plain product below);
+ *  checked bit for bit against the twin on the Cortex-M0 (the PIL, codegen verify). */
+static inline clutch_gpc_acc_t clutch_gpc_msub(clutch_gpc_acc_t acc, clutch_gpc_real_t a, clutch_gpc_real_t b)
 {
-    clutch_gpc_acc_t prod = 0;
-    if ((a != 0) && (b != 0)) {
-        const uint32_t ua = (uint32_t)a;
-        const uint32_t ub = (uint32_t)b;
-        const uint32_t a0 = ua & 0xffffu;
-        const uint32_t a1 = ua >> 16;
-        const uint32_t b0 = ub & 0xffffu;
-        const uint32_t b1 = ub >> 16;
-        const uint32_t t = (a1 * b0) + ((a0 * b0) >> 16);
-        const uint32_t w = (a0 * b1) + (t & 0xffffu);
-        uint32_t hi = (a1 * b1) + (t >> 16) + (w >> 16);
-        clutch_gpc_uacc_t p;
-        hi -= (0u - (ua >> 31)) & ub;
-        hi -= (0u - (ub >> 31)) & ua;
-        p = ((clutch_gpc_uacc_t)hi << 32) | (clutch_gpc_uacc_t)(ua * ub);
-        prod = (p > (clutch_gpc_uacc_t)INT64_MAX) ? (-(clutch_gpc_acc_t)(~p) - 1) : (clutch_gpc_acc_t)p;
-    }
-    return prod;
+    clutch_gpc_acc_t sum = acc;
+    uint32_t x;
+    uint32_t y;
+    uint32_t z;
+    clutch_gpc_real_t hi_a = a;
+    clutch_gpc_real_t hi_b = b;
+    /* Unified syntax inside (GCC passes inline assembly of a Thumb-1 file in the divided one). */
+    __asm__(".syntax unified\n\t"
+            "uxth %[x], %[a]\n\t"
+            "uxth %[y], %[b]\n\t"
+            "asrs %[a], %[a], #16\n\t"
+            "asrs %[b], %[b], #16\n\t"
+            "movs %[z], %[x]\n\t"
+            "muls %[z], %[y]\n\t"
+            "muls %[y], %[a]\n\t"
+            "muls %[a], %[b]\n\t"
+            "muls %[b], %[x]\n\t"
+            "subs %Q[s], %Q[s], %[z]\n\t"
+            "sbcs %R[s], %[a]\n\t"
+            "lsls %[z], %[y], #16\n\t"
+            "asrs %[y], %[y], #16\n\t"
+            "subs %Q[s], %Q[s], %[z]\n\t"
+            "sbcs %R[s], %[y]\n\t"
+            "lsls %[z], %[b], #16\n\t"
+            "asrs %[b], %[b], #16\n\t"
+            "subs %Q[s], %Q[s], %[z]\n\t"
+            "sbcs %R[s], %[b]\n\t"
+            ".syntax divided"
+            : [s] "+l"(sum), [a] "+l"(hi_a), [b] "+l"(hi_b), [x] "=&l"(x), [y] "=&l"(y), [z] "=&l"(z)
+            :
+            : "cc");
+    return sum;
+}
+
+/** The exact product a b (the setpoint's term): -(0 - a b); |a b| <= 2^62, the negation cannot overflow. */
+static inline clutch_gpc_acc_t clutch_gpc_mul(clutch_gpc_real_t a, clutch_gpc_real_t b)
+{
+    return -clutch_gpc_msub(0, a, b);
 }
 #else
 /** The exact product of a coefficient and a signal (both words; the accumulator holds twice their width). */
 static inline clutch_gpc_acc_t clutch_gpc_mul(clutch_gpc_real_t a, clutch_gpc_real_t b)
 {
     return (clutch_gpc_acc_t)a * (clutch_gpc_acc_t)b;
+}
+
+/** acc - a b (every partial sum of the step is bounded, codegen.fixed: no overflow). */
+static inline clutch_gpc_acc_t clutch_gpc_msub(clutch_gpc_acc_t acc, clutch_gpc_real_t a, clutch_gpc_real_t b)
+{
+    return acc - clutch_gpc_mul(a, b);
 }
 #endif
 
@@ -198,6 +224,9 @@ void clutch_gpc_step(clutch_gpc_instance_t *inst, const clutch_gpc_in_t *in, clu
     clutch_gpc_acc_t acc;
     clutch_gpc_acc_t wide;
     clutch_gpc_real_t u;
+    clutch_gpc_real_t du_last;
+    /* R terms per row: part of the code, not of the calibration table. */
+    static const uint16_t n_r_of_row[CLUTCH_GPC_N_DELAYS] = { 1u, 2u, 3u, 4u, 5u, 6u, 7u, 8u, 9u, 10u, 11u, 12u, 13u };
     uint32_t status = 0u;
     /* A reset's RESET_FALLBACK is reported once, by this first step after it. */
     const uint32_t reported = inst->status & CLUTCH_GPC_STATUS_RESET_FALLBACK;
@@ -236,128 +265,145 @@ void clutch_gpc_step(clutch_gpc_instance_t *inst, const clutch_gpc_in_t *in, clu
     inst->yh[1] = inst->yh[0];
     inst->yh[0] = y;
     acc = clutch_gpc_mul(coef->t, r);
-    acc -= clutch_gpc_mul(coef->s[0], inst->yh[0]);
-    acc -= clutch_gpc_mul(coef->s[1], inst->yh[1]);
-    acc -= clutch_gpc_mul(coef->s[2], inst->yh[2]);
-    /* The R terms of the row, up to its last nonzero R: row d of a scheduled design has d + 1
-     * (the padding after them is not read). */
-    switch (inst->row) {
-    case 0u:  /* row 0 (d = 0): R[1..1] */
-        acc -= clutch_gpc_mul(coef->r[0], inst->duh[0]);
+    acc = clutch_gpc_msub(acc, coef->s[0], inst->yh[0]);
+    acc = clutch_gpc_msub(acc, coef->s[1], inst->yh[1]);
+    acc = clutch_gpc_msub(acc, coef->s[2], inst->yh[2]);
+    /* The du history is shifted here, before its products, rather than in step 7 (which writes duh[0]):
+     * du(k-1-i) is then duh[i + 1], the oldest kept in du_last; the same values, read straight from the
+     * instance (no copy of the history on the stack). */
+    du_last = inst->duh[12];
+    inst->duh[12] = inst->duh[11];
+    inst->duh[11] = inst->duh[10];
+    inst->duh[10] = inst->duh[9];
+    inst->duh[9] = inst->duh[8];
+    inst->duh[8] = inst->duh[7];
+    inst->duh[7] = inst->duh[6];
+    inst->duh[6] = inst->duh[5];
+    inst->duh[5] = inst->duh[4];
+    inst->duh[4] = inst->duh[3];
+    inst->duh[3] = inst->duh[2];
+    inst->duh[2] = inst->duh[1];
+    inst->duh[1] = inst->duh[0];
+    /* The R terms of the row, up to its last nonzero R (row d of a scheduled design has d + 1; the
+     * padding after them is not read). A switch over the count, not the row: the row's coefficients
+     * are then read through coef, not each case from its own address in the table. */
+    switch (n_r_of_row[inst->row]) {
+    case 1u:  /* row 0 (d = 0): R[1..1] */
+        acc = clutch_gpc_msub(acc, coef->r[0], inst->duh[1]);
         break;
-    case 1u:  /* row 1 (d = 1): R[1..2] */
-        acc -= clutch_gpc_mul(coef->r[0], inst->duh[0]);
-        acc -= clutch_gpc_mul(coef->r[1], inst->duh[1]);
+    case 2u:  /* row 1 (d = 1): R[1..2] */
+        acc = clutch_gpc_msub(acc, coef->r[0], inst->duh[1]);
+        acc = clutch_gpc_msub(acc, coef->r[1], inst->duh[2]);
         break;
-    case 2u:  /* row 2 (d = 2): R[1..3] */
-        acc -= clutch_gpc_mul(coef->r[0], inst->duh[0]);
-        acc -= clutch_gpc_mul(coef->r[1], inst->duh[1]);
-        acc -= clutch_gpc_mul(coef->r[2], inst->duh[2]);
+    case 3u:  /* row 2 (d = 2): R[1..3] */
+        acc = clutch_gpc_msub(acc, coef->r[0], inst->duh[1]);
+        acc = clutch_gpc_msub(acc, coef->r[1], inst->duh[2]);
+        acc = clutch_gpc_msub(acc, coef->r[2], inst->duh[3]);
         break;
-    case 3u:  /* row 3 (d = 3): R[1..4] */
-        acc -= clutch_gpc_mul(coef->r[0], inst->duh[0]);
-        acc -= clutch_gpc_mul(coef->r[1], inst->duh[1]);
-        acc -= clutch_gpc_mul(coef->r[2], inst->duh[2]);
-        acc -= clutch_gpc_mul(coef->r[3], inst->duh[3]);
+    case 4u:  /* row 3 (d = 3): R[1..4] */
+        acc = clutch_gpc_msub(acc, coef->r[0], inst->duh[1]);
+        acc = clutch_gpc_msub(acc, coef->r[1], inst->duh[2]);
+        acc = clutch_gpc_msub(acc, coef->r[2], inst->duh[3]);
+        acc = clutch_gpc_msub(acc, coef->r[3], inst->duh[4]);
         break;
-    case 4u:  /* row 4 (d = 4): R[1..5] */
-        acc -= clutch_gpc_mul(coef->r[0], inst->duh[0]);
-        acc -= clutch_gpc_mul(coef->r[1], inst->duh[1]);
-        acc -= clutch_gpc_mul(coef->r[2], inst->duh[2]);
-        acc -= clutch_gpc_mul(coef->r[3], inst->duh[3]);
-        acc -= clutch_gpc_mul(coef->r[4], inst->duh[4]);
+    case 5u:  /* row 4 (d = 4): R[1..5] */
+        acc = clutch_gpc_msub(acc, coef->r[0], inst->duh[1]);
+        acc = clutch_gpc_msub(acc, coef->r[1], inst->duh[2]);
+        acc = clutch_gpc_msub(acc, coef->r[2], inst->duh[3]);
+        acc = clutch_gpc_msub(acc, coef->r[3], inst->duh[4]);
+        acc = clutch_gpc_msub(acc, coef->r[4], inst->duh[5]);
         break;
-    case 5u:  /* row 5 (d = 5): R[1..6] */
-        acc -= clutch_gpc_mul(coef->r[0], inst->duh[0]);
-        acc -= clutch_gpc_mul(coef->r[1], inst->duh[1]);
-        acc -= clutch_gpc_mul(coef->r[2], inst->duh[2]);
-        acc -= clutch_gpc_mul(coef->r[3], inst->duh[3]);
-        acc -= clutch_gpc_mul(coef->r[4], inst->duh[4]);
-        acc -= clutch_gpc_mul(coef->r[5], inst->duh[5]);
+    case 6u:  /* row 5 (d = 5): R[1..6] */
+        acc = clutch_gpc_msub(acc, coef->r[0], inst->duh[1]);
+        acc = clutch_gpc_msub(acc, coef->r[1], inst->duh[2]);
+        acc = clutch_gpc_msub(acc, coef->r[2], inst->duh[3]);
+        acc = clutch_gpc_msub(acc, coef->r[3], inst->duh[4]);
+        acc = clutch_gpc_msub(acc, coef->r[4], inst->duh[5]);
+        acc = clutch_gpc_msub(acc, coef->r[5], inst->duh[6]);
         break;
-    case 6u:  /* row 6 (d = 6): R[1..7] */
-        acc -= clutch_gpc_mul(coef->r[0], inst->duh[0]);
-        acc -= clutch_gpc_mul(coef->r[1], inst->duh[1]);
-        acc -= clutch_gpc_mul(coef->r[2], inst->duh[2]);
-        acc -= clutch_gpc_mul(coef->r[3], inst->duh[3]);
-        acc -= clutch_gpc_mul(coef->r[4], inst->duh[4]);
-        acc -= clutch_gpc_mul(coef->r[5], inst->duh[5]);
-        acc -= clutch_gpc_mul(coef->r[6], inst->duh[6]);
+    case 7u:  /* row 6 (d = 6): R[1..7] */
+        acc = clutch_gpc_msub(acc, coef->r[0], inst->duh[1]);
+        acc = clutch_gpc_msub(acc, coef->r[1], inst->duh[2]);
+        acc = clutch_gpc_msub(acc, coef->r[2], inst->duh[3]);
+        acc = clutch_gpc_msub(acc, coef->r[3], inst->duh[4]);
+        acc = clutch_gpc_msub(acc, coef->r[4], inst->duh[5]);
+        acc = clutch_gpc_msub(acc, coef->r[5], inst->duh[6]);
+        acc = clutch_gpc_msub(acc, coef->r[6], inst->duh[7]);
         break;
-    case 7u:  /* row 7 (d = 7): R[1..8] */
-        acc -= clutch_gpc_mul(coef->r[0], inst->duh[0]);
-        acc -= clutch_gpc_mul(coef->r[1], inst->duh[1]);
-        acc -= clutch_gpc_mul(coef->r[2], inst->duh[2]);
-        acc -= clutch_gpc_mul(coef->r[3], inst->duh[3]);
-        acc -= clutch_gpc_mul(coef->r[4], inst->duh[4]);
-        acc -= clutch_gpc_mul(coef->r[5], inst->duh[5]);
-        acc -= clutch_gpc_mul(coef->r[6], inst->duh[6]);
-        acc -= clutch_gpc_mul(coef->r[7], inst->duh[7]);
+    case 8u:  /* row 7 (d = 7): R[1..8] */
+        acc = clutch_gpc_msub(acc, coef->r[0], inst->duh[1]);
+        acc = clutch_gpc_msub(acc, coef->r[1], inst->duh[2]);
+        acc = clutch_gpc_msub(acc, coef->r[2], inst->duh[3]);
+        acc = clutch_gpc_msub(acc, coef->r[3], inst->duh[4]);
+        acc = clutch_gpc_msub(acc, coef->r[4], inst->duh[5]);
+        acc = clutch_gpc_msub(acc, coef->r[5], inst->duh[6]);
+        acc = clutch_gpc_msub(acc, coef->r[6], inst->duh[7]);
+        acc = clutch_gpc_msub(acc, coef->r[7], inst->duh[8]);
         break;
-    case 8u:  /* row 8 (d = 8): R[1..9] */
-        acc -= clutch_gpc_mul(coef->r[0], inst->duh[0]);
-        acc -= clutch_gpc_mul(coef->r[1], inst->duh[1]);
-        acc -= clutch_gpc_mul(coef->r[2], inst->duh[2]);
-        acc -= clutch_gpc_mul(coef->r[3], inst->duh[3]);
-        acc -= clutch_gpc_mul(coef->r[4], inst->duh[4]);
-        acc -= clutch_gpc_mul(coef->r[5], inst->duh[5]);
-        acc -= clutch_gpc_mul(coef->r[6], inst->duh[6]);
-        acc -= clutch_gpc_mul(coef->r[7], inst->duh[7]);
-        acc -= clutch_gpc_mul(coef->r[8], inst->duh[8]);
+    case 9u:  /* row 8 (d = 8): R[1..9] */
+        acc = clutch_gpc_msub(acc, coef->r[0], inst->duh[1]);
+        acc = clutch_gpc_msub(acc, coef->r[1], inst->duh[2]);
+        acc = clutch_gpc_msub(acc, coef->r[2], inst->duh[3]);
+        acc = clutch_gpc_msub(acc, coef->r[3], inst->duh[4]);
+        acc = clutch_gpc_msub(acc, coef->r[4], inst->duh[5]);
+        acc = clutch_gpc_msub(acc, coef->r[5], inst->duh[6]);
+        acc = clutch_gpc_msub(acc, coef->r[6], inst->duh[7]);
+        acc = clutch_gpc_msub(acc, coef->r[7], inst->duh[8]);
+        acc = clutch_gpc_msub(acc, coef->r[8], inst->duh[9]);
         break;
-    case 9u:  /* row 9 (d = 9): R[1..10] */
-        acc -= clutch_gpc_mul(coef->r[0], inst->duh[0]);
-        acc -= clutch_gpc_mul(coef->r[1], inst->duh[1]);
-        acc -= clutch_gpc_mul(coef->r[2], inst->duh[2]);
-        acc -= clutch_gpc_mul(coef->r[3], inst->duh[3]);
-        acc -= clutch_gpc_mul(coef->r[4], inst->duh[4]);
-        acc -= clutch_gpc_mul(coef->r[5], inst->duh[5]);
-        acc -= clutch_gpc_mul(coef->r[6], inst->duh[6]);
-        acc -= clutch_gpc_mul(coef->r[7], inst->duh[7]);
-        acc -= clutch_gpc_mul(coef->r[8], inst->duh[8]);
-        acc -= clutch_gpc_mul(coef->r[9], inst->duh[9]);
+    case 10u:  /* row 9 (d = 9): R[1..10] */
+        acc = clutch_gpc_msub(acc, coef->r[0], inst->duh[1]);
+        acc = clutch_gpc_msub(acc, coef->r[1], inst->duh[2]);
+        acc = clutch_gpc_msub(acc, coef->r[2], inst->duh[3]);
+        acc = clutch_gpc_msub(acc, coef->r[3], inst->duh[4]);
+        acc = clutch_gpc_msub(acc, coef->r[4], inst->duh[5]);
+        acc = clutch_gpc_msub(acc, coef->r[5], inst->duh[6]);
+        acc = clutch_gpc_msub(acc, coef->r[6], inst->duh[7]);
+        acc = clutch_gpc_msub(acc, coef->r[7], inst->duh[8]);
+        acc = clutch_gpc_msub(acc, coef->r[8], inst->duh[9]);
+        acc = clutch_gpc_msub(acc, coef->r[9], inst->duh[10]);
         break;
-    case 10u:  /* row 10 (d = 10): R[1..11] */
-        acc -= clutch_gpc_mul(coef->r[0], inst->duh[0]);
-        acc -= clutch_gpc_mul(coef->r[1], inst->duh[1]);
-        acc -= clutch_gpc_mul(coef->r[2], inst->duh[2]);
-        acc -= clutch_gpc_mul(coef->r[3], inst->duh[3]);
-        acc -= clutch_gpc_mul(coef->r[4], inst->duh[4]);
-        acc -= clutch_gpc_mul(coef->r[5], inst->duh[5]);
-        acc -= clutch_gpc_mul(coef->r[6], inst->duh[6]);
-        acc -= clutch_gpc_mul(coef->r[7], inst->duh[7]);
-        acc -= clutch_gpc_mul(coef->r[8], inst->duh[8]);
-        acc -= clutch_gpc_mul(coef->r[9], inst->duh[9]);
-        acc -= clutch_gpc_mul(coef->r[10], inst->duh[10]);
+    case 11u:  /* row 10 (d = 10): R[1..11] */
+        acc = clutch_gpc_msub(acc, coef->r[0], inst->duh[1]);
+        acc = clutch_gpc_msub(acc, coef->r[1], inst->duh[2]);
+        acc = clutch_gpc_msub(acc, coef->r[2], inst->duh[3]);
+        acc = clutch_gpc_msub(acc, coef->r[3], inst->duh[4]);
+        acc = clutch_gpc_msub(acc, coef->r[4], inst->duh[5]);
+        acc = clutch_gpc_msub(acc, coef->r[5], inst->duh[6]);
+        acc = clutch_gpc_msub(acc, coef->r[6], inst->duh[7]);
+        acc = clutch_gpc_msub(acc, coef->r[7], inst->duh[8]);
+        acc = clutch_gpc_msub(acc, coef->r[8], inst->duh[9]);
+        acc = clutch_gpc_msub(acc, coef->r[9], inst->duh[10]);
+        acc = clutch_gpc_msub(acc, coef->r[10], inst->duh[11]);
         break;
-    case 11u:  /* row 11 (d = 11): R[1..12] */
-        acc -= clutch_gpc_mul(coef->r[0], inst->duh[0]);
-        acc -= clutch_gpc_mul(coef->r[1], inst->duh[1]);
-        acc -= clutch_gpc_mul(coef->r[2], inst->duh[2]);
-        acc -= clutch_gpc_mul(coef->r[3], inst->duh[3]);
-        acc -= clutch_gpc_mul(coef->r[4], inst->duh[4]);
-        acc -= clutch_gpc_mul(coef->r[5], inst->duh[5]);
-        acc -= clutch_gpc_mul(coef->r[6], inst->duh[6]);
-        acc -= clutch_gpc_mul(coef->r[7], inst->duh[7]);
-        acc -= clutch_gpc_mul(coef->r[8], inst->duh[8]);
-        acc -= clutch_gpc_mul(coef->r[9], inst->duh[9]);
-        acc -= clutch_gpc_mul(coef->r[10], inst->duh[10]);
-        acc -= clutch_gpc_mul(coef->r[11], inst->duh[11]);
+    case 12u:  /* row 11 (d = 11): R[1..12] */
+        acc = clutch_gpc_msub(acc, coef->r[0], inst->duh[1]);
+        acc = clutch_gpc_msub(acc, coef->r[1], inst->duh[2]);
+        acc = clutch_gpc_msub(acc, coef->r[2], inst->duh[3]);
+        acc = clutch_gpc_msub(acc, coef->r[3], inst->duh[4]);
+        acc = clutch_gpc_msub(acc, coef->r[4], inst->duh[5]);
+        acc = clutch_gpc_msub(acc, coef->r[5], inst->duh[6]);
+        acc = clutch_gpc_msub(acc, coef->r[6], inst->duh[7]);
+        acc = clutch_gpc_msub(acc, coef->r[7], inst->duh[8]);
+        acc = clutch_gpc_msub(acc, coef->r[8], inst->duh[9]);
+        acc = clutch_gpc_msub(acc, coef->r[9], inst->duh[10]);
+        acc = clutch_gpc_msub(acc, coef->r[10], inst->duh[11]);
+        acc = clutch_gpc_msub(acc, coef->r[11], inst->duh[12]);
         break;
     default:  /* row 12 (d = 12): R[1..13] */
-        acc -= clutch_gpc_mul(coef->r[0], inst->duh[0]);
-        acc -= clutch_gpc_mul(coef->r[1], inst->duh[1]);
-        acc -= clutch_gpc_mul(coef->r[2], inst->duh[2]);
-        acc -= clutch_gpc_mul(coef->r[3], inst->duh[3]);
-        acc -= clutch_gpc_mul(coef->r[4], inst->duh[4]);
-        acc -= clutch_gpc_mul(coef->r[5], inst->duh[5]);
-        acc -= clutch_gpc_mul(coef->r[6], inst->duh[6]);
-        acc -= clutch_gpc_mul(coef->r[7], inst->duh[7]);
-        acc -= clutch_gpc_mul(coef->r[8], inst->duh[8]);
-        acc -= clutch_gpc_mul(coef->r[9], inst->duh[9]);
-        acc -= clutch_gpc_mul(coef->r[10], inst->duh[10]);
-        acc -= clutch_gpc_mul(coef->r[11], inst->duh[11]);
-        acc -= clutch_gpc_mul(coef->r[12], inst->duh[12]);
+        acc = clutch_gpc_msub(acc, coef->r[0], inst->duh[1]);
+        acc = clutch_gpc_msub(acc, coef->r[1], inst->duh[2]);
+        acc = clutch_gpc_msub(acc, coef->r[2], inst->duh[3]);
+        acc = clutch_gpc_msub(acc, coef->r[3], inst->duh[4]);
+        acc = clutch_gpc_msub(acc, coef->r[4], inst->duh[5]);
+        acc = clutch_gpc_msub(acc, coef->r[5], inst->duh[6]);
+        acc = clutch_gpc_msub(acc, coef->r[6], inst->duh[7]);
+        acc = clutch_gpc_msub(acc, coef->r[7], inst->duh[8]);
+        acc = clutch_gpc_msub(acc, coef->r[8], inst->duh[9]);
+        acc = clutch_gpc_msub(acc, coef->r[9], inst->duh[10]);
+        acc = clutch_gpc_msub(acc, coef->r[10], inst->duh[11]);
+        acc = clutch_gpc_msub(acc, coef->r[11], inst->duh[12]);
+        acc = clutch_gpc_msub(acc, coef->r[12], du_last);
         break;
     }
 
@@ -374,18 +420,6 @@ void clutch_gpc_step(clutch_gpc_instance_t *inst, const clutch_gpc_in_t *in, clu
     }
 
     /* 7. Anti-windup: the history holds the increment actually applied (|du| < 2^31: guard bit). */
-    inst->duh[12] = inst->duh[11];
-    inst->duh[11] = inst->duh[10];
-    inst->duh[10] = inst->duh[9];
-    inst->duh[9] = inst->duh[8];
-    inst->duh[8] = inst->duh[7];
-    inst->duh[7] = inst->duh[6];
-    inst->duh[6] = inst->duh[5];
-    inst->duh[5] = inst->duh[4];
-    inst->duh[4] = inst->duh[3];
-    inst->duh[3] = inst->duh[2];
-    inst->duh[2] = inst->duh[1];
-    inst->duh[1] = inst->duh[0];
     inst->duh[0] = (clutch_gpc_real_t)((clutch_gpc_acc_t)u - (clutch_gpc_acc_t)inst->u_prev);
     inst->u_prev = u;
     inst->r_prev = r;

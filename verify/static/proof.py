@@ -223,7 +223,7 @@ def read_variant(c_dir: Path | str, prefix: str | None = None) -> Variant:
 
 def _names(prefix: str) -> dict[str, str]:
     """The generated names the harness uses: the prefix plus codegen.emit.context's suffixes."""
-    lower = ("real_t", "in_t", "out_t", "instance_t", "init", "reset", "step", "tables", "mul", "sub", "add",
+    lower = ("real_t", "in_t", "out_t", "instance_t", "init", "reset", "step", "tables", "mul", "msub", "sub", "add",
              "div", "is_finite", "window_push", "window_estimate", "real_max",
              "rescale", "in_range", "div_round", "buffer_slot")
     upper = ("N_DELAYS", "D_ROW0", "N_BUF", "Y_COUNT_MIN", "Y_COUNT_MAX", "SP_COUNT_MIN", "SP_COUNT_MAX")
