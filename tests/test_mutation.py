@@ -205,9 +205,17 @@ def test_a_reversed_increment_loop_is_caught_where_the_replay_says(cfg, c_copy):
     path = c_copy / "clutch_gpc.c"
     lines = path.read_text().split("\n")
     r_lines = _lines_of("\n".join(lines), "r")
-    assert len(r_lines) == 13 and r_lines == list(range(r_lines[0], r_lines[0] + 13))
-    block = [lines[i] for i in r_lines]
-    lines[r_lines[0]: r_lines[-1] + 1] = block[::-1]
+    # The R terms of each row (one block of consecutive lines per case of the step's switch, row d with
+    # d + 1 of them), each block reversed.
+    blocks: list[list[int]] = []
+    for i in r_lines:
+        if blocks and i == blocks[-1][-1] + 1:
+            blocks[-1].append(i)
+        else:
+            blocks.append([i])
+    assert [len(b) for b in blocks] == list(range(1, 14))
+    for b in blocks:
+        lines[b[0]: b[-1] + 1] = [lines[i] for i in b][::-1]
     path.write_text("\n".join(lines))
     sc = default_scenarios(cfg, only=("prbs",))[0]
     table, log, _ = _reference(cfg, sc)

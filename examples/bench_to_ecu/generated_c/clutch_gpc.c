@@ -68,13 +68,26 @@ static void clutch_gpc_window_push(clutch_gpc_instance_t *inst, uint16_t tau)
  * D_MAX before the first tau; clamped to D_MIN..D_MAX (sets *clamped). */
 static uint32_t clutch_gpc_window_estimate(const clutch_gpc_instance_t *inst, bool *clamped)
 {
+    /* No division (cores without a divider call a library routine for it): with x the numerator
+     * and top = (D_MAX + 1) * 2 * count, (min(x, top) * recip[count - 1]) >> 13 is
+     * x / (2 * count) exactly for x <= top, and D_MAX + 1 (clamped below as before) for x >= top;
+     * recip[c - 1] = ceil(2^13 / (2 c)), no product wraps (codegen.emit.context.delay_reciprocals). */
+    static const uint32_t recip[CLUTCH_GPC_WINDOW] = {
+        4096u, 2048u, 1366u, 1024u, 820u, 683u, 586u, 512u,
+        456u, 410u,
+    };
     uint32_t count = (uint32_t)inst->tau_count;
     uint32_t d_hat = CLUTCH_GPC_D_MAX;
     *clamped = false;
     /* One exit and independent clamps (MISRA C:2012 15.5, 15.7): after the low clamp
      * d_hat = D_MIN <= D_MAX, so the high clamp cannot fire too. */
     if (count > 0u) {
-        d_hat = ((2u * (2u * inst->tau_sum)) + count) / (2u * count);
+        uint32_t x = (2u * (2u * inst->tau_sum)) + count;
+        const uint32_t top = (CLUTCH_GPC_D_MAX + 1u) * (2u * count);
+        if (x > top) {
+            x = top;
+        }
+        d_hat = (x * recip[count - 1u]) >> 13u;
         if (d_hat > CLUTCH_GPC_D_MAX) {
             d_hat = CLUTCH_GPC_D_MAX;
             *clamped = true;
@@ -192,23 +205,179 @@ void clutch_gpc_step(clutch_gpc_instance_t *inst, const clutch_gpc_in_t *in, clu
     acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->s[2], inst->yh[2]));
     acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->s[3], inst->yh[3]));
     acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->s[4], inst->yh[4]));
-    acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[0], inst->duh[0]));
-    acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[1], inst->duh[1]));
-    acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[2], inst->duh[2]));
-    acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[3], inst->duh[3]));
-    acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[4], inst->duh[4]));
-    acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[5], inst->duh[5]));
-    acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[6], inst->duh[6]));
-    acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[7], inst->duh[7]));
-    acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[8], inst->duh[8]));
-    acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[9], inst->duh[9]));
-    acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[10], inst->duh[10]));
-    acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[11], inst->duh[11]));
-    acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[12], inst->duh[12]));
-    acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[13], inst->duh[13]));
-    acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[14], inst->duh[14]));
-    acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[15], inst->duh[15]));
-    acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[16], inst->duh[16]));
+    /* The R terms of the row, up to its last nonzero R: row d of a scheduled design has d + 1
+     * (the padding after them is not read). */
+    switch (inst->row) {
+    case 0u:  /* row 0 (d = 0): R[1..5] */
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[0], inst->duh[0]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[1], inst->duh[1]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[2], inst->duh[2]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[3], inst->duh[3]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[4], inst->duh[4]));
+        break;
+    case 1u:  /* row 1 (d = 1): R[1..6] */
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[0], inst->duh[0]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[1], inst->duh[1]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[2], inst->duh[2]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[3], inst->duh[3]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[4], inst->duh[4]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[5], inst->duh[5]));
+        break;
+    case 2u:  /* row 2 (d = 2): R[1..7] */
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[0], inst->duh[0]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[1], inst->duh[1]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[2], inst->duh[2]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[3], inst->duh[3]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[4], inst->duh[4]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[5], inst->duh[5]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[6], inst->duh[6]));
+        break;
+    case 3u:  /* row 3 (d = 3): R[1..8] */
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[0], inst->duh[0]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[1], inst->duh[1]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[2], inst->duh[2]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[3], inst->duh[3]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[4], inst->duh[4]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[5], inst->duh[5]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[6], inst->duh[6]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[7], inst->duh[7]));
+        break;
+    case 4u:  /* row 4 (d = 4): R[1..9] */
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[0], inst->duh[0]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[1], inst->duh[1]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[2], inst->duh[2]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[3], inst->duh[3]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[4], inst->duh[4]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[5], inst->duh[5]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[6], inst->duh[6]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[7], inst->duh[7]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[8], inst->duh[8]));
+        break;
+    case 5u:  /* row 5 (d = 5): R[1..10] */
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[0], inst->duh[0]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[1], inst->duh[1]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[2], inst->duh[2]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[3], inst->duh[3]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[4], inst->duh[4]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[5], inst->duh[5]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[6], inst->duh[6]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[7], inst->duh[7]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[8], inst->duh[8]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[9], inst->duh[9]));
+        break;
+    case 6u:  /* row 6 (d = 6): R[1..11] */
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[0], inst->duh[0]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[1], inst->duh[1]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[2], inst->duh[2]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[3], inst->duh[3]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[4], inst->duh[4]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[5], inst->duh[5]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[6], inst->duh[6]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[7], inst->duh[7]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[8], inst->duh[8]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[9], inst->duh[9]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[10], inst->duh[10]));
+        break;
+    case 7u:  /* row 7 (d = 7): R[1..12] */
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[0], inst->duh[0]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[1], inst->duh[1]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[2], inst->duh[2]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[3], inst->duh[3]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[4], inst->duh[4]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[5], inst->duh[5]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[6], inst->duh[6]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[7], inst->duh[7]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[8], inst->duh[8]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[9], inst->duh[9]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[10], inst->duh[10]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[11], inst->duh[11]));
+        break;
+    case 8u:  /* row 8 (d = 8): R[1..13] */
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[0], inst->duh[0]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[1], inst->duh[1]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[2], inst->duh[2]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[3], inst->duh[3]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[4], inst->duh[4]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[5], inst->duh[5]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[6], inst->duh[6]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[7], inst->duh[7]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[8], inst->duh[8]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[9], inst->duh[9]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[10], inst->duh[10]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[11], inst->duh[11]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[12], inst->duh[12]));
+        break;
+    case 9u:  /* row 9 (d = 9): R[1..14] */
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[0], inst->duh[0]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[1], inst->duh[1]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[2], inst->duh[2]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[3], inst->duh[3]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[4], inst->duh[4]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[5], inst->duh[5]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[6], inst->duh[6]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[7], inst->duh[7]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[8], inst->duh[8]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[9], inst->duh[9]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[10], inst->duh[10]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[11], inst->duh[11]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[12], inst->duh[12]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[13], inst->duh[13]));
+        break;
+    case 10u:  /* row 10 (d = 10): R[1..15] */
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[0], inst->duh[0]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[1], inst->duh[1]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[2], inst->duh[2]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[3], inst->duh[3]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[4], inst->duh[4]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[5], inst->duh[5]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[6], inst->duh[6]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[7], inst->duh[7]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[8], inst->duh[8]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[9], inst->duh[9]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[10], inst->duh[10]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[11], inst->duh[11]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[12], inst->duh[12]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[13], inst->duh[13]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[14], inst->duh[14]));
+        break;
+    case 11u:  /* row 11 (d = 11): R[1..16] */
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[0], inst->duh[0]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[1], inst->duh[1]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[2], inst->duh[2]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[3], inst->duh[3]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[4], inst->duh[4]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[5], inst->duh[5]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[6], inst->duh[6]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[7], inst->duh[7]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[8], inst->duh[8]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[9], inst->duh[9]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[10], inst->duh[10]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[11], inst->duh[11]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[12], inst->duh[12]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[13], inst->duh[13]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[14], inst->duh[14]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[15], inst->duh[15]));
+        break;
+    default:  /* row 12 (d = 12): R[1..17] */
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[0], inst->duh[0]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[1], inst->duh[1]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[2], inst->duh[2]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[3], inst->duh[3]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[4], inst->duh[4]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[5], inst->duh[5]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[6], inst->duh[6]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[7], inst->duh[7]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[8], inst->duh[8]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[9], inst->duh[9]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[10], inst->duh[10]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[11], inst->duh[11]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[12], inst->duh[12]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[13], inst->duh[13]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[14], inst->duh[14]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[15], inst->duh[15]));
+        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[16], inst->duh[16]));
+        break;
+    }
 
     /* 6. Saturate (a NaN sum goes to u_min): above u_max or +inf to u_max; below u_min, -inf or
      * NaN to u_min. Past the first test, u >= u_min alone would decide; the finiteness test names
