@@ -281,7 +281,7 @@ def main(argv: list[str] | None = None) -> int:
             # product of the setpoint's term two more): the products' share, from the muls executed.
             products = by_mnemonic["muls"] / 4 / max(steps, 1)
             print()
-            print(f"By instruction (per step): " + ", ".join(f"{m} {n / steps:.1f}" for m, n in
+            print("By instruction (per step): " + ", ".join(f"{m} {n / steps:.1f}" for m, n in
                                                           by_mnemonic.most_common(12)))
             print(f"Products per step {products:.1f} (muls / 4): about {19 * products:.0f} instructions in the "
                   f"19-instruction multiply-subtract sequences, {total / max(steps, 1) - 19 * products:.0f} "

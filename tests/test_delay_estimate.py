@@ -17,7 +17,7 @@ import pytest
 from codegen.base.config import load_config, parse_config
 from codegen.emit.build import render_files
 from codegen.emit.context import delay_reciprocals
-from tests.tools import design_doc, need_tool
+from tools import design_doc, need_tool
 
 ROOT = Path(__file__).resolve().parents[1]
 
