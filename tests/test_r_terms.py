@@ -56,6 +56,10 @@ def test_a_skipped_term_is_skipped_alike_in_the_scalar_and_the_array_twin():
         c.reset(-0.0, 0.0)
         u = c.step(0.0, 0, True, -0.0)
         assert np.signbit(u)  # T·(-0) - S·0 - R[1]·0 = -0, and u_prev (-0) + (-0) = -0
+        # The check can fail: with the padding multiplied, -0 - (-0·0) is +0, and so is u.
+        t, s, r1, pad = (dtype(v) for v in (1.0, 0.25, 0.5, -0.0))
+        full = (((t * dtype(-0.0)) - s * dtype(0.0)) - r1 * dtype(0.0)) - pad * dtype(0.0)
+        assert not np.signbit(dtype(-0.0) + full)
         b = BatchGpcController(c, 3)
         b.reset(-0.0, 0.0)
         ub = b.step(np.zeros(3, dtype), np.zeros(3, np.uint16), np.ones(3, bool), np.full(3, -0.0, dtype))
@@ -169,3 +173,14 @@ def test_the_image_check_names_a_value_in_the_padding_as_not_read(image, tmp_pat
     assert [(d.name, d.read) for d in rep.diffs] == [("rows[3].r[5] (d = 3)", False)]
     assert "padding after a row's last nonzero R, which the step does not read" in rep.summary()
     assert rep.stability[0].stable  # the loop the C runs: the design's row
+
+
+def test_table_coverage_counts_the_padding_apart():
+    """143 multiplied nonzero coefficients (T 13, S 39, R 1 + 2 + ... + 13) and 78 padding slots never read."""
+    from verify.coverage.tables import table_coverage
+    from codegen.design.methods import design_method
+
+    cfg = load_config(CFG)
+    md = design_method(cfg, cfg.codegen.method, check=False, analyse=False)
+    cov = table_coverage(md.table, "float32", cfg.actuator.u_min, cfg.actuator.u_max, runs=[])
+    assert cov.coefficients_total == 13 + 39 + 91 and cov.not_read == 78
