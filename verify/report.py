@@ -103,7 +103,8 @@ def _variant_lines(rep: VerifyReport, v: VariantResult) -> list[str]:
         c = v.coverage
         n_paths = len(v.paths_seen) + len(v.paths_missed)
         out.append(f"coverage {name}: rows {len(c.rows_selected)}/{c.rows_total}, coefficients "
-                   f"{c.coefficients_total - len(c.unobserved)}/{c.coefficients_total} observable, "
+                   f"{c.coefficients_total - len(c.unobserved)}/{c.coefficients_total} observable"
+                   + (f" ({c.not_read} padding slots not read by the step)" if c.not_read else "") + ", "
                    f"paths {len(v.paths_seen)}/{n_paths}; {len(v.directed)} directed vectors"
                    + ("" if v.coverage_ok else " — UNCOVERED: " + "; ".join(
                        [*c.unselected, *(f"{u} not observable" for u in c.unobserved), *v.paths_missed])))
@@ -398,7 +399,9 @@ def _md_coverage(v: VariantResult) -> list[str]:
               "open-loop vectors, each also compared bit for bit): rows selected "
               f"{len(c.rows_selected)}/{c.rows_total} ({c.rows_pct:.0f} %), nonzero coefficients observable "
               f"(a one-ulp change changes a compared bit) {c.coefficients_total - len(c.unobserved)}/"
-              f"{c.coefficients_total} ({c.coefficients_pct:.1f} %), status and path coverage "
+              f"{c.coefficients_total} ({c.coefficients_pct:.1f} %)"
+              + (f", {c.not_read} zero padding slots after the rows' last nonzero R not read by the step"
+                 if c.not_read else "") + ", status and path coverage "
               f"{len(v.paths_seen)}/{len(v.paths_seen) + len(v.paths_missed)}."]
         for item in [*c.unselected, *(f"{u}: not observable" for u in c.unobserved),
                      *(f"{p}: not seen" for p in v.paths_missed)]:
@@ -482,6 +485,7 @@ def report_json(rep: VerifyReport) -> str:
             "coverage": None if v.coverage is None else {
                 "rows_total": v.coverage.rows_total, "rows_selected": list(v.coverage.rows_selected),
                 "coefficients_total": v.coverage.coefficients_total, "unobserved": list(v.coverage.unobserved),
+                "padding_not_read": v.coverage.not_read,
                 "unselected": list(v.coverage.unselected), "paths_seen": list(v.paths_seen),
                 "paths_missed": list(v.paths_missed), "directed_vectors": len(v.directed),
                 "directed_mismatches": [m.to_dict() for _, _, m in v.directed if m is not None]},
