@@ -15,6 +15,9 @@ import pytest
 from html_browser import check_report, chromium
 from tools import need_tool
 
+# One worker runs the whole module: its verify run (the fixture) is made once, not once per worker.
+pytestmark = pytest.mark.xdist_group("html_report")
+
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "configs" / "dq250.toml"
 DOCS_IMG = ROOT / "docs" / "img"
@@ -31,7 +34,7 @@ def run(tmp_path_factory):
     need_tool("cc")
     out = tmp_path_factory.mktemp("verify") / "out"
     proc = _codegen("verify", "--config", CONFIG, "--c-dir", ROOT / "generated_c", "--out", out, "--html",
-                    "--long", 3000)
+                    "--long", 3000, "--target", "armv7,cortex-m4f,cortex-m0")
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     return out
 
