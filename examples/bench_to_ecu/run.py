@@ -35,12 +35,13 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
-
+# codegen before numpy: its init chooses the OpenBLAS kernels (docs/decisions.md#reproducible-blas).
 from codegen.base.config import load_config
 from codegen.model.arx import prbs
 from codegen.model.plant import PlantModel
 from codegen.model.simulator import Simulator
+
+import numpy as np
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
