@@ -201,126 +201,50 @@ void clutch_gpc_step(clutch_gpc_instance_t *inst, const clutch_gpc_in_t *in, clu
     acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->s[0], inst->yh[0]));
     acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->s[1], inst->yh[1]));
     acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->s[2], inst->yh[2]));
-    /* The R terms of the row, up to its last nonzero R: row d of a scheduled design has d + 1
-     * (the padding after them is not read). */
-    switch (inst->row) {
-    case 0u:  /* row 0 (d = 0): R[1..1] */
+    /* The R terms of the row, in order, up to its last nonzero R (the padding after them is not read).
+     * A guard per term past the fewest rather than a switch per row: each product is written once and
+     * the guards are monotone, so the compiler leaves at the row's last term. */
+    {
+        /* R terms per row (part of the code, not of the calibration table). */
+        static const uint16_t n_r_of_row[CLUTCH_GPC_N_DELAYS] = { 1u, 2u, 3u, 4u, 5u, 6u, 7u, 8u, 9u, 10u, 11u, 12u, 13u };
+        const uint16_t n_r = n_r_of_row[inst->row];
         acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[0], inst->duh[0]));
-        break;
-    case 1u:  /* row 1 (d = 1): R[1..2] */
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[0], inst->duh[0]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[1], inst->duh[1]));
-        break;
-    case 2u:  /* row 2 (d = 2): R[1..3] */
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[0], inst->duh[0]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[1], inst->duh[1]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[2], inst->duh[2]));
-        break;
-    case 3u:  /* row 3 (d = 3): R[1..4] */
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[0], inst->duh[0]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[1], inst->duh[1]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[2], inst->duh[2]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[3], inst->duh[3]));
-        break;
-    case 4u:  /* row 4 (d = 4): R[1..5] */
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[0], inst->duh[0]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[1], inst->duh[1]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[2], inst->duh[2]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[3], inst->duh[3]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[4], inst->duh[4]));
-        break;
-    case 5u:  /* row 5 (d = 5): R[1..6] */
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[0], inst->duh[0]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[1], inst->duh[1]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[2], inst->duh[2]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[3], inst->duh[3]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[4], inst->duh[4]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[5], inst->duh[5]));
-        break;
-    case 6u:  /* row 6 (d = 6): R[1..7] */
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[0], inst->duh[0]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[1], inst->duh[1]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[2], inst->duh[2]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[3], inst->duh[3]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[4], inst->duh[4]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[5], inst->duh[5]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[6], inst->duh[6]));
-        break;
-    case 7u:  /* row 7 (d = 7): R[1..8] */
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[0], inst->duh[0]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[1], inst->duh[1]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[2], inst->duh[2]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[3], inst->duh[3]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[4], inst->duh[4]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[5], inst->duh[5]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[6], inst->duh[6]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[7], inst->duh[7]));
-        break;
-    case 8u:  /* row 8 (d = 8): R[1..9] */
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[0], inst->duh[0]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[1], inst->duh[1]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[2], inst->duh[2]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[3], inst->duh[3]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[4], inst->duh[4]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[5], inst->duh[5]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[6], inst->duh[6]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[7], inst->duh[7]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[8], inst->duh[8]));
-        break;
-    case 9u:  /* row 9 (d = 9): R[1..10] */
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[0], inst->duh[0]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[1], inst->duh[1]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[2], inst->duh[2]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[3], inst->duh[3]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[4], inst->duh[4]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[5], inst->duh[5]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[6], inst->duh[6]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[7], inst->duh[7]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[8], inst->duh[8]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[9], inst->duh[9]));
-        break;
-    case 10u:  /* row 10 (d = 10): R[1..11] */
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[0], inst->duh[0]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[1], inst->duh[1]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[2], inst->duh[2]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[3], inst->duh[3]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[4], inst->duh[4]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[5], inst->duh[5]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[6], inst->duh[6]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[7], inst->duh[7]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[8], inst->duh[8]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[9], inst->duh[9]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[10], inst->duh[10]));
-        break;
-    case 11u:  /* row 11 (d = 11): R[1..12] */
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[0], inst->duh[0]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[1], inst->duh[1]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[2], inst->duh[2]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[3], inst->duh[3]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[4], inst->duh[4]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[5], inst->duh[5]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[6], inst->duh[6]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[7], inst->duh[7]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[8], inst->duh[8]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[9], inst->duh[9]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[10], inst->duh[10]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[11], inst->duh[11]));
-        break;
-    default:  /* row 12 (d = 12): R[1..13] */
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[0], inst->duh[0]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[1], inst->duh[1]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[2], inst->duh[2]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[3], inst->duh[3]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[4], inst->duh[4]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[5], inst->duh[5]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[6], inst->duh[6]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[7], inst->duh[7]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[8], inst->duh[8]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[9], inst->duh[9]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[10], inst->duh[10]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[11], inst->duh[11]));
-        acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[12], inst->duh[12]));
-        break;
+        if (n_r > 1u) {
+            acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[1], inst->duh[1]));
+        }
+        if (n_r > 2u) {
+            acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[2], inst->duh[2]));
+        }
+        if (n_r > 3u) {
+            acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[3], inst->duh[3]));
+        }
+        if (n_r > 4u) {
+            acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[4], inst->duh[4]));
+        }
+        if (n_r > 5u) {
+            acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[5], inst->duh[5]));
+        }
+        if (n_r > 6u) {
+            acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[6], inst->duh[6]));
+        }
+        if (n_r > 7u) {
+            acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[7], inst->duh[7]));
+        }
+        if (n_r > 8u) {
+            acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[8], inst->duh[8]));
+        }
+        if (n_r > 9u) {
+            acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[9], inst->duh[9]));
+        }
+        if (n_r > 10u) {
+            acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[10], inst->duh[10]));
+        }
+        if (n_r > 11u) {
+            acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[11], inst->duh[11]));
+        }
+        if (n_r > 12u) {
+            acc = clutch_gpc_sub(acc, clutch_gpc_mul(coef->r[12], inst->duh[12]));
+        }
     }
 
     /* 6. Saturate (a NaN sum goes to u_min): above u_max or +inf to u_max; below u_min, -inf or

@@ -292,7 +292,7 @@ def test_cortex_m0plus_build_is_warning_free_and_references_no_float_helper(gen,
         out = subprocess.run([nm, "-u", str(obj)], capture_output=True, text=True, check=True).stdout
         undefined |= {line.split()[-1] for line in out.splitlines() if line.strip()}
     assert not [n for n in undefined if n.startswith(("__aeabi_f", "__aeabi_d")) or FLOAT_HELPER.fullmatch(n)]
-    # __gnu_thumb1_case_*: libgcc's table jump of the R terms' switch (Thumb-1 has no tbb); integer only.
+    # __gnu_thumb1_case_*: libgcc's table jump of a switch (Thumb-1 has no tbb); integer only.
     assert {n for n in undefined if not n.startswith("__gnu_thumb1_case_")} <= \
         {"__aeabi_uidiv", "memset", "memcpy", f"{prefix}_tables"}, undefined
 

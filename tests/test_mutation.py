@@ -205,17 +205,14 @@ def test_a_reversed_increment_loop_is_caught_where_the_replay_says(cfg, c_copy):
     path = c_copy / "clutch_gpc.c"
     lines = path.read_text().split("\n")
     r_lines = _lines_of("\n".join(lines), "r")
-    # The R terms of each row (one block of consecutive lines per case of the step's switch, row d with
-    # d + 1 of them), each block reversed.
-    blocks: list[list[int]] = []
-    for i in r_lines:
-        if blocks and i == blocks[-1][-1] + 1:
-            blocks[-1].append(i)
-        else:
-            blocks.append([i])
-    assert [len(b) for b in blocks] == list(range(1, 14))
-    for b in blocks:
-        lines[b[0]: b[-1] + 1] = [lines[i] for i in b][::-1]
+    # The R terms: R[1] for every row, then R[i + 1] under its guard (n_r > i), one line or one
+    # three-line block each; the blocks in reverse order multiply each row's terms from the last.
+    assert len(r_lines) == 13
+    units = [[r_lines[0]]] + [[i - 1, i, i + 1] for i in r_lines[1:]]
+    assert all(lines[u[0]].strip().startswith("if (n_r >") for u in units[1:])
+    first, last = units[0][0], units[-1][-1]
+    assert [i for u in units for i in u] == list(range(first, last + 1))
+    lines[first: last + 1] = [lines[i] for u in reversed(units) for i in u]
     path.write_text("\n".join(lines))
     sc = default_scenarios(cfg, only=("prbs",))[0]
     table, log, _ = _reference(cfg, sc)

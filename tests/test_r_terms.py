@@ -39,12 +39,13 @@ BUILD_ROOT = ROOT / "build" / "cffi"
 def test_the_default_design_has_d_plus_one_r_terms_in_row_d():
     files = render_files(load_config(CFG), analyse=False)
     c = files["clutch_gpc.c"]
-    for d in range(12):
-        body = c[c.index(f"    case {d}u:"):]
-        body = body[:body.index("break;")]
-        assert re.findall(r"coef->r\[(\d+)\]", body) == [str(i) for i in range(d + 1)]
-    default = c[c.index("    default:  /* row 12"):]
-    assert len(re.findall(r"coef->r\[", default[:default.index("break;")])) == 13
+    counts = re.search(r"n_r_of_row\[CLUTCH_GPC_N_DELAYS\] = \{ ([0-9u, ]+) \};", c)[1]
+    assert counts == ", ".join(f"{d + 1}u" for d in range(13))
+    block = c[c.index("const uint16_t n_r = n_r_of_row[inst->row];"):]
+    block = block[:block.index("\n    }\n")]
+    # R[1] for every row, then R[i + 1] only where the row has more than i terms, in order.
+    terms = re.findall(r"(?:if \(n_r > (\d+)u\) \{\s*)?acc = clutch_gpc_sub\(acc, clutch_gpc_mul\(coef->r\[(\d+)\]", block)
+    assert terms == [("", "0")] + [(str(i), str(i)) for i in range(1, 13)]
 
 
 def test_a_skipped_term_is_skipped_alike_in_the_scalar_and_the_array_twin():

@@ -290,31 +290,19 @@ def design_part(v: VariantDesign, numbers: dict) -> dict:
 
 
 def r_term_keys(d: Iterable[int], r_rows, scheduled: bool) -> dict:
-    """The context keys of the R terms: ``r_terms`` per row and the switch clauses ``r_cases`` of the unrolled step.
+    """The context keys of the R terms: ``r_terms`` per row, ``r_always`` and ``r_most`` for the unrolled step.
 
     ``r_rows`` are the rows' R[1..] as the C stores them (rounded, or counts);
-    :func:`codegen.design.rst_table.r_terms` gives each row's count. Rows with
-    the same count share one clause (``rows``, ``n``, ``text``); the clause of
-    the last row comes last, as the switch's ``default`` (MISRA C:2012 16.4, 16.5:
-    the row is always a table row). An unscheduled step, or one whose rows all
-    have the same count, has one clause and no switch.
+    :func:`codegen.design.rst_table.r_terms` gives each row's count. The unrolled
+    step multiplies the first ``r_always`` terms (the fewest any row has)
+    unconditionally and term i of the others under ``n_r > i``, up to ``r_most``.
+    An unscheduled step, or one whose rows all have the same count, has no guard.
     """
     d = [int(x) for x in d]
     counts = list(r_terms(r_rows))
     if not scheduled:
         counts = counts[:1]
-    groups: dict[int, list[int]] = {}
-    for row, n in enumerate(counts):
-        groups.setdefault(n, []).append(row)
-    last = counts[-1]
-    order = [n for n in groups if n != last] + [last]
-
-    def text(rows: list[int], n: int) -> str:
-        which = (f"row {rows[0]} (d = {d[rows[0]]})" if len(rows) == 1 else
-                 f"rows {', '.join(map(str, rows))} (d = {', '.join(str(d[r]) for r in rows)})")
-        return f"{which}: {'R[1..' + str(n) + ']' if n else 'no R term'}"
-
-    return {"r_terms": counts, "r_cases": [{"rows": groups[n], "n": n, "text": text(groups[n], n)} for n in order]}
+    return {"r_terms": counts, "r_always": min(counts), "r_most": max(counts)}
 
 
 def delay_reciprocals(window: int, d_max: int) -> tuple[int, list[int]] | None:
