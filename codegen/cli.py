@@ -162,7 +162,7 @@ def _identify_data(args, cfg, out: Path) -> int:
         names=(args.t_channel or names.t, args.u_channel or names.u, args.y_channel or names.y),
         split=names.split if args.split is None else _fraction_arg("--split", args.split), op_window=args.op_window, detrend=args.detrend,
         search=not args.no_search, orders=(ident.na, ident.nb, ident.nk), trim=_trim_arg(args.trim),
-        operating_point=_pair_arg("--op", args.op))
+        operating_point=_pair_arg("--op", args.op), resample=args.resample)
     summary, warnings_ = run_identify_data(cfg, opts, out, args.report)
     for w in warnings_:
         warn(w)
@@ -466,6 +466,9 @@ def _add_design_commands(add) -> None:
     p.add_argument("--op-window", type=int, default=100, metavar="N",
                    help="with --data: the operating point is the mean of the first N samples of each file (default: 100)")
     p.add_argument("--detrend", action="store_true", help="with --data: remove a least-squares line from y")
+    p.add_argument("--resample", choices=("zoh", "linear"), default=None,
+                   help="with --data: put a recording made at another rate on the grid of [sampling] T, by "
+                        "zero-order hold or linear interpolation (no anti-alias filter; default: such a file is refused)")
     p.add_argument("--trim", default=None, metavar="FIRST:LAST",
                    help="with --data: keep samples FIRST..LAST-1 of each file (LAST empty: to the end), before "
                         "anything else")

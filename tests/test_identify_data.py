@@ -181,7 +181,8 @@ def test_faults_are_one_line_errors(config_file, clean, tmp_path, capsys):
         f"{p}: 0 estimation samples after the 100-sample operating-point window; the orders need at least 27")
     p = f("slow.csv", tt=2 * t)
     assert _fault(tmp_path, config_file, capsys, p) == (
-        f"{p}: t: the sample time (median step) is 0.002 s, [sampling] T is 0.001 s; this version does not resample")
+        f"{p}: t: the sample time (median step) is 0.002 s, [sampling] T is 0.001 s; resample with --resample "
+        "zoh|linear, or record at T")
 
 
 def test_file_faults(config_file, clean, tmp_path, capsys, monkeypatch):
@@ -283,3 +284,54 @@ def test_a_trim_outside_the_recording_is_a_one_line_error(config_file, noisy, tm
     path = _csv(tmp_path / "n.csv", t, u, y)
     err = _fault(tmp_path, config_file, capsys, path, "--trim", f"10:{t.size + 1}")
     assert err == f"{path}: --trim 10:{t.size + 1} is outside its {t.size} samples or empty"
+
+
+def _fast(t, u, y):
+    """The recording at twice the rate, each sample held for two of the new ones (t from 0 at T/2)."""
+    return np.arange(2 * t.size) * ((t[1] - t[0]) / 2), np.repeat(u, 2), np.repeat(y, 2)
+
+
+def test_resample_zoh_and_linear_on_a_small_recording():
+    from codegen.model.resample import resample_recording
+
+    rec = recording.Recording("r.csv", np.array([0.0, 0.4, 1.0, 1.7, 2.0]), np.array([0.0, 1.0, 2.0, 3.0, 4.0]),
+                              np.array([0.0, 10.0, 20.0, 30.0, 40.0]))
+    z = resample_recording(rec, 0.5, "zoh")
+    assert z.t.tolist() == [0.0, 0.5, 1.0, 1.5, 2.0]
+    assert z.u.tolist() == [0.0, 1.0, 2.0, 2.0, 4.0] and z.y.tolist() == [0.0, 10.0, 20.0, 20.0, 40.0]
+    lin = resample_recording(rec, 0.5, "linear")
+    assert lin.u == pytest.approx([0.0, 1.0 + 0.1 / 0.6, 2.0, 2.0 + 0.5 / 0.7, 4.0], rel=1e-15)
+    assert lin.y == pytest.approx(10.0 * lin.u, rel=1e-15)
+    with pytest.raises(recording.RecordingError, match="not two samples of T = 5 s"):
+        resample_recording(rec, 5.0, "zoh")
+    with pytest.raises(recording.RecordingError, match="unknown resampling method 'cubic'"):
+        resample_recording(rec, 0.5, "cubic")
+
+
+def test_a_faster_recording_is_refused_unless_resampling_is_asked(cfg, config_file, clean, tmp_path, capsys):
+    (t, u, y), (tv, uv, yv) = clean
+    est = _csv(tmp_path / "est2k.csv", *_fast(t, u, y))
+    val = _csv(tmp_path / "val2k.csv", *_fast(tv, uv, yv))
+    assert "resample with --resample zoh|linear" in _fault(tmp_path, config_file, capsys, est, "--data", str(val))
+    # Held samples at 2 kHz put back on the 1 ms grid by zero-order hold: identify's model bit for bit.
+    ref = identify_from_config(cfg)
+    code, out, report = _run(tmp_path, config_file, "--data", str(est), "--data", str(val), "--no-search",
+                             "--resample", "zoh")
+    assert code == 0, capsys.readouterr().err
+    written = parse_config(tomllib.loads(out.read_text()), source="ident.toml")
+    assert written.model.A == ref.model.A and written.model.B == ref.model.B_design
+    assert "resampled to T: zero-order hold" in (report / "identify_report.md").read_text()
+    # Linear interpolation lands on the same samples up to the grid's rounding: the same model closely.
+    r = identify_from_recordings(DataIdentOptions(data=(str(est), str(val)), search=False, orders=(3, 3, 1),
+                                                  resample="linear"), cfg.T)
+    assert np.allclose(r.chosen.model.A, ref.model.A, rtol=1e-6, atol=0)
+    assert np.allclose(r.chosen.model.B_design, ref.model.B_design, rtol=1e-5, atol=1e-12)
+
+
+def test_resampling_does_not_bridge_a_gap(config_file, clean, tmp_path, capsys):
+    t, u, y = _fast(*clean[0])
+    t = t.copy()
+    t[700:] += 0.003  # a 3.5 ms step in a 0.5 ms recording
+    p = _csv(tmp_path / "gap.csv", t, u, y)
+    assert _fault(tmp_path, config_file, capsys, p, "--resample", "linear") == (
+        f"{p}: t: a time-stamp jump of 0.0035 s (> 1.5 T) at sample 700")

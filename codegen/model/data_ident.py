@@ -18,6 +18,7 @@ from scipy.signal import lfilter, lfiltic
 from codegen.model.arx import ArxModel, IdentError, fit_arx, fit_percent
 from codegen.model.identification import IdentResult
 from codegen.model.recording import Recording, RecordingError, check_recording, clipped_runs, read_recording
+from codegen.model.resample import resample_recording
 
 __all__ = ["DataIdentOptions", "Segment", "Candidate", "ResidualTests", "DataIdentResult", "ORDER_GRID",
            "RESIDUAL_LAGS", "BAND_99", "samples_needed", "prepare_segments", "search_orders",
@@ -43,6 +44,8 @@ class DataIdentOptions:
     trim: tuple[int, int | None] | None = None
     # A given (u0, y0) instead of the means of the first op_window samples (then none is set aside).
     operating_point: tuple[float, float] | None = None
+    # "zoh" or "linear": a recording at another rate is put on the grid of T (None: it is refused).
+    resample: str | None = None
 
     @property
     def candidates(self) -> tuple[tuple[int, int, int], ...]:
@@ -287,6 +290,9 @@ def identify_from_recordings(opts: DataIdentOptions, T: float) -> DataIdentResul
         rec = read_recording(path, opts.names)
         if opts.trim is not None:
             rec = trimmed(rec, opts.trim)
+        if opts.resample is not None:
+            check_recording(rec, None, opts.names)  # at its own rate: a gap is refused, not bridged
+            rec = resample_recording(rec, T, opts.resample)
         check_recording(rec, T, opts.names)
         recs.append(rec)
     est, val = prepare_segments(recs, opts)

@@ -1,8 +1,8 @@
 """Bench recordings for identification: reading a CSV or MDF4 file of t, u, y and checking it.
 
 Every problem is one line ``FILE: reason`` (:class:`RecordingError`), found before any fit, so a
-bad file writes nothing. The sample time is taken as is: a recording whose median time step is not
-``[sampling] T`` is refused, not resampled (this version does not resample).
+bad file writes nothing. A recording whose median time step is not ``[sampling] T`` is refused
+unless resampling is asked for, with its method (:mod:`codegen.model.resample`).
 """
 
 from __future__ import annotations
@@ -154,8 +154,10 @@ def _mdf_signal(mdf, path: Path, name: str, available: list[str]):
         raise RecordingError(f"{path}: channel {name!r}: {' '.join(str(exc).split())[:160]}") from None
 
 
-def check_recording(rec: Recording, T: float, names: tuple[str, str, str]) -> None:
+def check_recording(rec: Recording, T: float | None, names: tuple[str, str, str]) -> None:
     """Check the samples: finite, time increasing at the sample time T without gaps, a varying input.
+
+    ``T`` None: the file's own median step is its sample time (before resampling).
 
     Raises
     ------
@@ -178,9 +180,11 @@ def check_recording(rec: Recording, T: float, names: tuple[str, str, str]) -> No
         raise RecordingError(f"{rec.path}: {names[0]}: time does not increase at sample {k} "
                              f"({rec.t[k]!r} s after {rec.t[k - 1]!r} s)")
     median = float(np.median(dt))
-    if abs(median - T) > T_TOLERANCE * T:
+    if T is None:
+        T = median
+    elif abs(median - T) > T_TOLERANCE * T:
         raise RecordingError(f"{rec.path}: {names[0]}: the sample time (median step) is {median:.9g} s, "
-                             f"[sampling] T is {T:g} s; this version does not resample")
+                             f"[sampling] T is {T:g} s; resample with --resample zoh|linear, or record at T")
     jump = np.flatnonzero(dt > JUMP_FACTOR * T)
     if jump.size:
         k = int(jump[0]) + 1

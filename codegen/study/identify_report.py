@@ -24,6 +24,8 @@ __all__ = ["REPORT_NAME", "FIG_VALIDATION", "FIG_RESIDUALS", "PLOT_SAMPLES", "re
 REPORT_NAME = "identify_report.md"
 FIG_VALIDATION = "identify_validation.png"
 FIG_RESIDUALS = "identify_residuals.png"
+RESAMPLED = {"zoh": "zero-order hold, the last sample at or before each k·T",
+             "linear": "linear interpolation between the samples around each k·T"}
 PLOT_SAMPLES = 5000  # samples of the validation data in its figure
 
 
@@ -44,7 +46,8 @@ def _data_lines(r: DataIdentResult, T: float) -> list[str]:
         split = "two files: the first for estimation, the second for validation"
     return [
         f"- data: {', '.join(f'`{p}`' for p in o.data)} ({split}); channels t = `{o.names[0]}`, "
-        f"u = `{o.names[1]}` (V), y = `{o.names[2]}` (m); sample time T = {T:g} s (not resampled)",
+        f"u = `{o.names[1]}` (V), y = `{o.names[2]}` (m); sample time T = {T:g} s ("
+        f"{'not resampled' if o.resample is None else 'resampled to T: ' + RESAMPLED[o.resample]})",
         (f"- trimmed: samples {o.trim[0]} to {'the end' if o.trim[1] is None else o.trim[1] - 1} of each file kept"
          if o.trim is not None else "- trimmed: no (every sample of each file)"),
         (f"- operating point: given, u0 = {e.u0:.9g} V, y0 = {e.y0:.9g} m, subtracted (no samples set aside)"
