@@ -14,12 +14,9 @@ EXAMPLE = ROOT / "examples" / "bench_to_ecu"
 TEXT_OUTPUTS = ("dq250_bench.toml", "identify_report/identify_report.md", "generated_c/clutch_gpc.h",
                 "generated_c/clutch_gpc.c", "generated_c/clutch_gpc_tables.h", "generated_c/clutch_gpc_tables.c",
                 "generated_c/MISRA_DEVIATIONS.md", "log_check/log_report.md")
-# The one figure that is not deterministic: how fast the replay ran.
-SPEED = re.compile(r"replayed in [0-9.]+ s \([0-9,]+ rows/s\)")
-
-
 def _text(path: Path) -> str:
-    return SPEED.sub("replayed in (time)", path.read_text(encoding="utf-8"))
+    # Every output compared as it is: none holds a time or a speed.
+    return path.read_text(encoding="utf-8")
 
 
 def test_the_pipeline_reruns_to_the_committed_outputs(tmp_path):

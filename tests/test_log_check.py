@@ -97,6 +97,10 @@ def test_the_cli_writes_the_report_and_exits_0(cfg, c_log, tmp_path, capsys):
     text = (out / "log_report.md").read_text()
     assert "**agree**" in text and (out / "log_report.png").read_bytes()[:4] == b"\x89PNG"
     assert "rows agree" in capsys.readouterr().out
+    # Deterministic: a second run writes the same report, byte for byte (no replay time in it).
+    again = tmp_path / "rep2"
+    assert main(["verify", "--config", str(CONFIG), "--log", str(path), "--out", str(again), "--log-c"]) == 0
+    assert (again / "log_report.md").read_bytes() == (out / "log_report.md").read_bytes()
 
 
 def test_a_decimal_log_with_9_significant_digits_agrees(cfg, c_log, tmp_path):

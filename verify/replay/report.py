@@ -38,12 +38,11 @@ def _first_row_table(chk: LogCheck, rep: Replayed) -> list[str]:
 def _section(chk: LogCheck, rep: Replayed) -> list[str]:
     n = chk.log.n
     head = f"## The {rep.name} against the log"
-    rate = n / rep.seconds if rep.seconds > 0 else float("inf")
-    speed = f"{n} rows replayed in {rep.seconds:.3f} s ({rate:,.0f} rows/s)."
+    # No replay time here: the same log and C give the same report, byte for byte.
     if rep.n_diff == 0:
-        return [head, "", f"**Agree**: every one of the {n} rows' u and status equal bit for bit. {speed}", ""]
+        return [head, "", f"**Agree**: every one of the {n} rows' u and status equal bit for bit.", ""]
     d = rep.diagnosis
-    lines = [head, "", f"**Differ**: {rep.n_diff} of {n} rows differ; the first is row {rep.first}. {speed}", "",
+    lines = [head, "", f"**Differ**: {rep.n_diff} of {n} rows differ; the first is row {rep.first}.", "",
              *_first_row_table(chk, rep), "", f"**Diagnosis: {d.kind}.** {d.text[:1].upper()}{d.text[1:]}.", ""]
     return lines
 
