@@ -289,7 +289,7 @@ def design_part(v: VariantDesign, numbers: dict) -> dict:
     return design
 
 
-def r_term_keys(d: Iterable[int], r_rows, scheduled: bool) -> dict:
+def r_term_keys(r_rows, scheduled: bool) -> dict:
     """The context keys of the R terms: ``r_terms`` per row, ``r_always`` and ``r_most`` for the unrolled step.
 
     ``r_rows`` are the rows' R[1..] as the C stores them (rounded, or counts);
@@ -298,7 +298,6 @@ def r_term_keys(d: Iterable[int], r_rows, scheduled: bool) -> dict:
     unconditionally and term i of the others under ``n_r > i``, up to ``r_most``.
     An unscheduled step, or one whose rows all have the same count, has no guard.
     """
-    d = [int(x) for x in d]
     counts = list(r_terms(r_rows))
     if not scheduled:
         counts = counts[:1]
@@ -377,7 +376,7 @@ def render_context(v: VariantDesign) -> dict:
         "real_max": float(np.finfo(np_type).max),
         "rows": rows,
         "table_bytes": size * (4 + len(table.d) * (1 + table.n_y + table.n_du)),
-        **r_term_keys(table.d, R, v.scheduled),
+        **r_term_keys(R, v.scheduled),
     })
     ctx["layout"] = header_layout(ctx)
     return ctx

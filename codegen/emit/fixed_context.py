@@ -72,7 +72,7 @@ def fixed_render_context(v: VariantDesign, fixed: FixedDesign, *, y_unit: str, u
         "real_bytes": word_bytes,
         "rows": rows,
         "table_bytes": word_bytes * (4 + len(qt.d) * (1 + table.n_y + table.n_du)),
-        **r_term_keys(qt.d, qt.R, v.scheduled),  # the counts' last nonzero R, not the float table's
+        **r_term_keys(qt.R, v.scheduled),  # the counts' last nonzero R, not the float table's
         **_format_keys(fixed, y_unit, u_unit),
     })
     ctx["layout"] = header_layout(ctx)
