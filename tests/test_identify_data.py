@@ -334,4 +334,4 @@ def test_resampling_does_not_bridge_a_gap(config_file, clean, tmp_path, capsys):
     t[700:] += 0.003  # a 3.5 ms step in a 0.5 ms recording
     p = _csv(tmp_path / "gap.csv", t, u, y)
     assert _fault(tmp_path, config_file, capsys, p, "--resample", "linear") == (
-        f"{p}: t: a time-stamp jump of 0.0035 s (> 1.5 T) at sample 700")
+        f"{p}: t: a time-stamp jump of 0.0035 s (> 1.5 its median step) at sample 700")

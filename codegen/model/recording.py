@@ -180,16 +180,17 @@ def check_recording(rec: Recording, T: float | None, names: tuple[str, str, str]
         raise RecordingError(f"{rec.path}: {names[0]}: time does not increase at sample {k} "
                              f"({rec.t[k]!r} s after {rec.t[k - 1]!r} s)")
     median = float(np.median(dt))
+    step_name = "T"
     if T is None:
-        T = median
+        T, step_name = median, "its median step"
     elif abs(median - T) > T_TOLERANCE * T:
         raise RecordingError(f"{rec.path}: {names[0]}: the sample time (median step) is {median:.9g} s, "
                              f"[sampling] T is {T:g} s; resample with --resample zoh|linear, or record at T")
     jump = np.flatnonzero(dt > JUMP_FACTOR * T)
     if jump.size:
         k = int(jump[0]) + 1
-        raise RecordingError(f"{rec.path}: {names[0]}: a time-stamp jump of {dt[k - 1]:.6g} s (> {JUMP_FACTOR} T) "
-                             f"at sample {k}")
+        raise RecordingError(f"{rec.path}: {names[0]}: a time-stamp jump of {dt[k - 1]:.6g} s "
+                             f"(> {JUMP_FACTOR} {step_name}) at sample {k}")
     if np.all(rec.u == rec.u[0]):
         raise RecordingError(f"{rec.path}: {names[1]}: the input is constant ({rec.u[0]:g}): it excites nothing")
 
