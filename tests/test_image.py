@@ -11,7 +11,7 @@ import pytest
 
 from codegen.cli import main
 from codegen.base.config import load_config
-from tools import need_tool
+from tools import build_m4f_image, need_tool
 from verify.regression.image import ImageError, check_image
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -20,12 +20,7 @@ CFG = ROOT / "configs/dq250.toml"
 
 @pytest.fixture(scope="module")
 def image(tmp_path_factory) -> Path:
-    need_tool("arm-none-eabi-gcc")
-    need_tool("make")
-    build = tmp_path_factory.mktemp("m4f")
-    subprocess.run(["make", "-s", "-C", str(ROOT / "examples/ecu_task"), f"BUILD={build}", "m4f"], check=True,
-                   capture_output=True)
-    return build / "ecu_task_m4f.elf"
+    return build_m4f_image(tmp_path_factory)
 
 
 def _table_offset(elf: Path, symbol: str = "clutch_gpc_tables") -> tuple[int, int]:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from tools import need_tool
+from tools import build_m4f_image, need_tool
 
 from codegen.base.config import load_config
 from codegen.cli import main
@@ -149,12 +149,7 @@ def test_the_a2l_marks_the_padding_read_only_and_keeps_every_byte_described(tmp_
 
 @pytest.fixture(scope="module")
 def image(tmp_path_factory) -> Path:
-    need_tool("arm-none-eabi-gcc")
-    need_tool("make")
-    build = tmp_path_factory.mktemp("m4f")
-    subprocess.run(["make", "-s", "-C", str(ROOT / "examples/ecu_task"), f"BUILD={build}", "m4f"], check=True,
-                   capture_output=True)
-    return build / "ecu_task_m4f.elf"
+    return build_m4f_image(tmp_path_factory)
 
 
 def test_the_image_check_names_a_value_in_the_padding_as_not_read(image, tmp_path):

@@ -70,3 +70,16 @@ def other_branches_config(tmp) -> "Path":
     path = Path(tmp) / "other_branches.toml"
     path.write_text(text)
     return path
+
+
+def build_m4f_image(tmp_path_factory) -> "Path":
+    """The Cortex-M4F image of examples/ecu_task, linked in a fresh folder (for the image check's tests)."""
+    import subprocess
+    from pathlib import Path
+
+    need_tool("arm-none-eabi-gcc")
+    need_tool("make")
+    build = tmp_path_factory.mktemp("m4f")
+    subprocess.run(["make", "-s", "-C", str(Path(__file__).resolve().parents[1] / "examples/ecu_task"),
+                    f"BUILD={build}", "m4f"], check=True, capture_output=True)
+    return build / "ecu_task_m4f.elf"

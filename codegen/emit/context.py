@@ -35,6 +35,7 @@ from codegen.emit.deviations import RULES, deviations
 __all__ = [
     "RenderError",
     "TEMPLATE_DIR",
+    "template_environment",
     "NUMERIC_TYPES",
     "UNROLL_LIMIT",
     "VARIANT_SUFFIXES",
@@ -524,9 +525,9 @@ def design_digest(design: dict) -> str:
 
 # --- templates ----------------------------------------------------------------
 
-@functools.lru_cache(maxsize=None)
-def _environment(numeric_type: str, template_dir: str) -> jinja2.Environment:
-    env = jinja2.Environment(
+def template_environment(template_dir: str) -> jinja2.Environment:
+    """A new environment for the generator's templates: strict names, kept newlines, no escaping."""
+    return jinja2.Environment(
         loader=jinja2.FileSystemLoader(template_dir),
         undefined=jinja2.StrictUndefined,
         keep_trailing_newline=True,
@@ -534,6 +535,11 @@ def _environment(numeric_type: str, template_dir: str) -> jinja2.Environment:
         lstrip_blocks=True,
         autoescape=False,
     )
+
+
+@functools.lru_cache(maxsize=None)
+def _environment(numeric_type: str, template_dir: str) -> jinja2.Environment:
+    env = template_environment(template_dir)
     if numeric_type == "fixed":
         env.filters["c_real"] = c_int  # the fixed-point table holds counts
     else:

@@ -8,7 +8,7 @@ from xml.sax.saxutils import escape
 import jinja2
 
 from codegen.base.cnames import RenderError
-from codegen.emit.context import TEMPLATE_DIR, c_real_literal
+from codegen.emit.context import TEMPLATE_DIR, c_real_literal, template_environment
 
 __all__ = ["render_template", "xml_text", "xml_number", "xml_start"]
 
@@ -34,14 +34,7 @@ def xml_start(value) -> str:
 
 @functools.lru_cache(maxsize=None)
 def _environment(template_dir: str) -> jinja2.Environment:
-    env = jinja2.Environment(
-        loader=jinja2.FileSystemLoader(template_dir),
-        undefined=jinja2.StrictUndefined,
-        keep_trailing_newline=True,
-        trim_blocks=True,
-        lstrip_blocks=True,
-        autoescape=False,
-    )
+    env = template_environment(template_dir)
     env.filters["c_double"] = functools.partial(c_real_literal, numeric_type="float64")
     env.filters["xml"] = xml_text
     env.filters["number"] = xml_number
